@@ -33,6 +33,7 @@ SUBSYSTEM_CLIS: tuple[str, ...] = (
     "pedcert.corridors.cli",
     "pedcert.posture.cli",
     "pedcert.impact.cli",
+    "pedcert.impact.procedure_cli",
 )
 
 
@@ -69,8 +70,8 @@ DEMO_PLAN: tuple[DemoStep, ...] = (
     DemoStep("impact", "pedcert.impact.cli", "demo", "FC at 40 km/h: HCT, trajectories, contact forces"),
     DemoStep(
         "report",
-        "pedcert.impact.cli",
-        "demo_report",
+        "pedcert.impact.procedure_cli",
+        "demo",
         "12-case load-case matrix and the self-contained out/report.html",
     ),
 )
