@@ -1,0 +1,215 @@
+"""The vehicle midsection: a G1 chain of cubic Bezier segments in the (x, z) plane, and distances to it.
+
+Each segment ``i`` runs from knot ``i`` to knot ``i + 1``. Its inner control points lie on the knot tangents
+at a third of the chord: ``P1 = P0 + c/3 t0`` and ``P2 = P3 - c/3 t1`` with ``c = |P3 - P0|``. Consecutive
+segments share the knot and its tangent direction, so the chain is G1 (continuous position and tangent
+direction).
+
+For contact, the curve is sampled once into a dense polyline (``samples_per_segment`` chords per segment, the
+chord error is below 0.1 mm for the GV profiles); distances are then exact to the polyline, vectorised over
+many query points at once. The outward normal is the tangent turned clockwise: for a walk from the spoiler up
+over the front to the roof, it points away from the vehicle (forward at the bumper, up on the bonnet).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pedcert.impact.errors import ImpactInputError
+
+__all__ = ["BezierProfile", "ProfileDistance"]
+
+# Fine chords per coarse chord of the two-pass distance search.
+_COARSE = 6
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.array(array, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class ProfileDistance:
+    """Distances of query points to the profile (all arrays have one entry per query point).
+
+    Attributes
+    ----------
+    distance : np.ndarray
+        Signed distance [m], positive outside the vehicle, shape (P,).
+    normal : np.ndarray
+        Outward unit normal of the profile at the closest point, (x, z), shape (P, 2).
+    closest : np.ndarray
+        Closest point on the profile (x, z) [m], shape (P, 2).
+    segment : np.ndarray
+        Index of the Bezier segment holding the closest point, shape (P,), int.
+    arclength : np.ndarray
+        Arc length [m] of the closest point along the profile from its first knot, shape (P,).
+    """
+
+    distance: np.ndarray
+    normal: np.ndarray
+    closest: np.ndarray
+    segment: np.ndarray
+    arclength: np.ndarray
+
+
+@dataclass(frozen=True)
+class BezierProfile:
+    """A G1 cubic Bezier chain through knots with given tangent directions.
+
+    Attributes
+    ----------
+    knots : np.ndarray
+        Knot positions (x, z) [m], shape (n, 2), n >= 2.
+    tangents : np.ndarray
+        Tangent direction at each knot [rad], from +x towards +z, shape (n,).
+    samples_per_segment : int
+        Chords per segment of the contact polyline.
+    """
+
+    knots: np.ndarray
+    tangents: np.ndarray
+    samples_per_segment: int = 48
+    control_points: np.ndarray = field(init=False, repr=False)
+    polyline: np.ndarray = field(init=False, repr=False)
+    polyline_segment: np.ndarray = field(init=False, repr=False)
+    polyline_arclength: np.ndarray = field(init=False, repr=False)
+    _chord_direction: np.ndarray = field(init=False, repr=False)
+    _chord_length: np.ndarray = field(init=False, repr=False)
+    _vertex_normal: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        knots = np.asarray(self.knots, dtype=float)
+        tangents = np.asarray(self.tangents, dtype=float)
+        if knots.ndim != 2 or knots.shape[1] != 2 or knots.shape[0] < 2:
+            raise ImpactInputError(f"profile knots must have shape (n >= 2, 2), got {knots.shape}")
+        if tangents.shape != (knots.shape[0],):
+            raise ImpactInputError(
+                f"profile needs one tangent per knot: {knots.shape[0]} knots, tangents shape {tangents.shape}"
+            )
+        if not (np.all(np.isfinite(knots)) and np.all(np.isfinite(tangents))):
+            raise ImpactInputError("profile knots and tangents must be finite numbers")
+        chords = np.diff(knots, axis=0)
+        lengths = np.linalg.norm(chords, axis=1)
+        if np.any(lengths <= 1e-6):
+            i = int(np.argmin(lengths))
+            raise ImpactInputError(f"profile knots {i} and {i + 1} coincide at {knots[i].tolist()} m")
+        t = np.column_stack([np.cos(tangents), np.sin(tangents)])
+        for i in range(len(chords)):
+            c = chords[i] / lengths[i]
+            for end, tangent in ((i, t[i]), (i + 1, t[i + 1])):
+                if float(c @ tangent) <= 0.0:
+                    raise ImpactInputError(
+                        f"tangent {np.degrees(tangents[end]):.1f} deg at knot {end} points against the chord "
+                        f"of segment {i} (direction {np.degrees(np.arctan2(c[1], c[0])):.1f} deg): the "
+                        "segment would loop; tangents follow the walk from the lowest knot to the roof"
+                    )
+        ctrl = np.empty((len(chords), 4, 2))
+        ctrl[:, 0] = knots[:-1]
+        ctrl[:, 3] = knots[1:]
+        ctrl[:, 1] = knots[:-1] + (lengths / 3.0)[:, None] * t[:-1]
+        ctrl[:, 2] = knots[1:] - (lengths / 3.0)[:, None] * t[1:]
+        n = int(self.samples_per_segment)
+        if n < 2:
+            raise ImpactInputError(f"samples_per_segment must be >= 2, got {self.samples_per_segment}")
+        u = np.linspace(0.0, 1.0, n + 1)[:-1]
+        points = [self._bezier(ctrl[i], u) for i in range(len(ctrl))]
+        poly = np.vstack([*points, knots[-1:]])
+        seg = np.repeat(np.arange(len(ctrl)), n)
+        edges = np.diff(poly, axis=0)
+        edge_length = np.linalg.norm(edges, axis=1)
+        direction = edges / edge_length[:, None]
+        arclength = np.concatenate([[0.0], np.cumsum(edge_length)])
+        # Vertex normals: average of the adjacent edge normals (the curve is G1, so they nearly agree).
+        edge_normal = np.column_stack([direction[:, 1], -direction[:, 0]])
+        vertex_normal = np.empty_like(poly)
+        vertex_normal[0] = edge_normal[0]
+        vertex_normal[-1] = edge_normal[-1]
+        vertex_normal[1:-1] = edge_normal[:-1] + edge_normal[1:]
+        vertex_normal /= np.linalg.norm(vertex_normal, axis=1)[:, None]
+        object.__setattr__(self, "knots", _readonly(knots))
+        object.__setattr__(self, "tangents", _readonly(tangents))
+        object.__setattr__(self, "control_points", _readonly(ctrl))
+        object.__setattr__(self, "polyline", _readonly(poly))
+        object.__setattr__(self, "polyline_segment", np.asarray(seg))
+        object.__setattr__(self, "polyline_arclength", _readonly(arclength))
+        object.__setattr__(self, "_chord_direction", _readonly(direction))
+        object.__setattr__(self, "_chord_length", _readonly(edge_length))
+        object.__setattr__(self, "_vertex_normal", _readonly(vertex_normal))
+
+    @staticmethod
+    def _bezier(ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
+        u = np.asarray(u, dtype=float)[:, None]
+        w = 1.0 - u
+        return w**3 * ctrl[0] + 3 * w**2 * u * ctrl[1] + 3 * w * u**2 * ctrl[2] + u**3 * ctrl[3]
+
+    @property
+    def n_segments(self) -> int:
+        """Number of Bezier segments (knots - 1)."""
+        return len(self.control_points)
+
+    @property
+    def length(self) -> float:
+        """Arc length of the whole profile [m] (of the contact polyline)."""
+        return float(self.polyline_arclength[-1])
+
+    def evaluate(self, segment: int, u: float | np.ndarray) -> np.ndarray:
+        """Points (x, z) [m] of segment ``segment`` at curve parameters ``u`` in [0, 1], shape (len(u), 2)."""
+        return self._bezier(self.control_points[segment], np.atleast_1d(u))
+
+    def derivative(self, segment: int, u: float | np.ndarray) -> np.ndarray:
+        """Return the derivative d(x, z)/du [m] of segment ``segment`` at ``u``, shape (len(u), 2)."""
+        c = self.control_points[segment]
+        u = np.atleast_1d(np.asarray(u, dtype=float))[:, None]
+        w = 1.0 - u
+        return 3 * w**2 * (c[1] - c[0]) + 6 * w * u * (c[2] - c[1]) + 3 * u**2 * (c[3] - c[2])
+
+    def distance(self, points: np.ndarray) -> ProfileDistance:
+        """Signed distances of points (x, z) [m], shape (P, 2), to the profile, vectorised.
+
+        Two passes: the closest chord of a coarse polyline (every ``_COARSE``-th vertex), then the exact
+        closest point on the fine chords around it. The sign is that of the offset along the normal at the
+        closest point (positive outside). Beyond the end knots the closest point is the end knot.
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        px, pz = p[:, :1], p[:, 1:]
+        m = _COARSE
+        cx, cz = self.polyline[::m, 0], self.polyline[::m, 1]
+        ex, ez = np.diff(cx), np.diff(cz)
+        el = np.hypot(ex, ez)
+        ex, ez = ex / el, ez / el
+        rx, rz = px - cx[:-1], pz - cz[:-1]
+        s = np.clip(rx * ex + rz * ez, 0.0, el)
+        dx, dz = rx - s * ex, rz - s * ez
+        kc = np.argmin(dx * dx + dz * dz, axis=1)
+        n_edges = len(self._chord_length)
+        cand = (kc[:, None] - 1) * m + np.arange(3 * m)[None, :]
+        cand = np.clip(cand, 0, n_edges - 1)
+        ax, az = self.polyline[cand, 0], self.polyline[cand, 1]
+        fx, fz = self._chord_direction[cand, 0], self._chord_direction[cand, 1]
+        length = self._chord_length[cand]
+        rx, rz = px - ax, pz - az
+        s = np.clip(rx * fx + rz * fz, 0.0, length)
+        dx, dz = rx - s * fx, rz - s * fz
+        d2 = dx * dx + dz * dz
+        j = np.argmin(d2, axis=1)
+        rows = np.arange(len(p))
+        k = cand[rows, j]
+        sk = s[rows, j]
+        closest = np.column_stack([ax[rows, j] + sk * fx[rows, j], az[rows, j] + sk * fz[rows, j]])
+        frac = (sk / self._chord_length[k])[:, None]
+        normal = (1.0 - frac) * self._vertex_normal[k] + frac * self._vertex_normal[k + 1]
+        normal /= np.linalg.norm(normal, axis=1)[:, None]
+        offset = p - closest
+        dist = np.sqrt(d2[rows, j])
+        sign = np.where(offset[:, 0] * normal[:, 0] + offset[:, 1] * normal[:, 1] >= 0.0, 1.0, -1.0)
+        return ProfileDistance(
+            distance=sign * dist,
+            normal=normal,
+            closest=closest,
+            segment=self.polyline_segment[k],
+            arclength=self.polyline_arclength[k] + sk,
+        )

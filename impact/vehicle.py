@@ -1,0 +1,230 @@
+"""The generic vehicle (GV): midsection profile, structural regions, test mass, one degree of freedom along x.
+
+A GV is read from a TOML file of the schema of ``data/gv_profiles.toml`` (the four categories FC, MPV, RDS,
+SUV are embedded): per category a table with ``name``, ``test_mass_kg`` and ``knots = [[x_mm, z_mm,
+tangent_deg], ...]``, and a ``regions`` list (top level, or per category) naming the structural region of
+each segment. The midsection is a G1 cubic Bezier chain (:class:`~pedcert.impact.bezier.BezierProfile`),
+extruded laterally over ``half_width`` each side of the centreline.
+
+Foam-backed regions (spoiler, bumper, grill, bonnet_leading_edge, bonnet) get the GV layer model of
+:mod:`pedcert.corridors` with the published parameters by default, or fitted ones
+(:meth:`GenericVehicle.with_foam`); windscreen and roof are rigid.
+
+Frame: vehicle midsection, x in the driving direction with x = 0 at the foremost point of the front, z up
+from the ground. Inside the library everything is SI.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from pedcert.impact.bezier import BezierProfile, ProfileDistance
+from pedcert.impact.errors import ImpactInputError
+
+__all__ = ["CATEGORIES", "FOAM_REGIONS", "RIGID_REGIONS", "GenericVehicle"]
+
+#: The embedded vehicle categories.
+CATEGORIES: tuple[str, ...] = ("FC", "MPV", "RDS", "SUV")
+#: Foam-backed regions (GV layer model); the names of :data:`pedcert.corridors.REGIONS`.
+FOAM_REGIONS: tuple[str, ...] = ("spoiler", "bumper", "grill", "bonnet_leading_edge", "bonnet")
+#: Rigid regions.
+RIGID_REGIONS: tuple[str, ...] = ("windscreen", "roof")
+#: Half of the lateral extent of the extruded front [m] (*project assumption*: a 1.8 m wide car).
+DEFAULT_HALF_WIDTH = 0.9
+
+
+def _embedded_profiles() -> Path:
+    return Path(str(resources.files("pedcert.impact") / "data" / "gv_profiles.toml"))
+
+
+@dataclass(frozen=True)
+class GenericVehicle:
+    """A generic vehicle of one category.
+
+    Attributes
+    ----------
+    category : str
+        Category key in its file (FC, MPV, RDS, SUV for the embedded file).
+    name : str
+        Descriptive name.
+    test_mass : float
+        Test mass [kg]: median kerb mass of the category + 150 kg; the mass of the 1-DoF vehicle body.
+    profile : BezierProfile
+        Midsection (x, z) [m].
+    regions : tuple[str, ...]
+        Structural region of each profile segment.
+    half_width : float
+        Half of the lateral extent of the extruded front [m].
+    foam : Mapping[str, object] | None
+        Foam-layer parameters per foam region (``pedcert.corridors.FoamParameters``); None means the
+        published parameters (resolved when a simulation needs them).
+    source : str
+        The file the vehicle was read from.
+    """
+
+    category: str
+    name: str
+    test_mass: float
+    profile: BezierProfile
+    regions: tuple[str, ...]
+    half_width: float = DEFAULT_HALF_WIDTH
+    foam: Mapping[str, Any] | None = field(default=None, compare=False)
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if len(self.regions) != self.profile.n_segments:
+            raise ImpactInputError(
+                f"vehicle {self.category}: {len(self.regions)} regions for {self.profile.n_segments} "
+                "profile segments; give one region per segment (knots - 1)"
+            )
+        known = FOAM_REGIONS + RIGID_REGIONS
+        for i, region in enumerate(self.regions):
+            if region not in known:
+                raise ImpactInputError(
+                    f"vehicle {self.category}: region {region!r} of segment {i} is unknown; "
+                    f"use one of {', '.join(known)}"
+                )
+        if not (math.isfinite(self.test_mass) and self.test_mass > 0):
+            raise ImpactInputError(f"vehicle {self.category}: test mass must be > 0 kg, got {self.test_mass}")
+        if not (math.isfinite(self.half_width) and self.half_width > 0):
+            raise ImpactInputError(
+                f"vehicle {self.category}: half_width must be > 0 m, got {self.half_width}"
+            )
+        if self.foam is not None:
+            object.__setattr__(self, "foam", MappingProxyType(dict(self.foam)))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def load(cls, category: str = "FC") -> GenericVehicle:
+        """Load an embedded category: ``"FC"``, ``"MPV"``, ``"RDS"`` or ``"SUV"``."""
+        key = str(category).upper()
+        if key not in CATEGORIES:
+            raise ImpactInputError(
+                f"unknown vehicle category {category!r}; use one of {', '.join(CATEGORIES)} "
+                "or GenericVehicle.from_toml(path, category) for your own profile"
+            )
+        return cls.from_toml(_embedded_profiles(), key)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, category: str) -> GenericVehicle:
+        """Read category ``category`` from a TOML file of the ``gv_profiles.toml`` schema (mm, deg, kg)."""
+        path = Path(path)
+        try:
+            document = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ImpactInputError(f"vehicle file {path} does not exist") from None
+        except tomllib.TOMLDecodeError as error:
+            raise ImpactInputError(f"vehicle file {path} is not valid TOML: {error}") from None
+        categories = [k for k, v in document.items() if isinstance(v, dict)]
+        if category not in document or not isinstance(document[category], dict):
+            raise ImpactInputError(
+                f"vehicle file {path} has no category [{category}]; it has: {', '.join(categories) or 'none'}"
+            )
+        table = document[category]
+        where = f"vehicle file {path} [{category}]"
+        regions = table.get("regions", document.get("regions"))
+        if not isinstance(regions, list) or not all(isinstance(r, str) for r in regions):
+            raise ImpactInputError(
+                f"{where}: 'regions' must be a list of region names (top level or per table)"
+            )
+        for key in ("test_mass_kg", "knots"):
+            if key not in table:
+                raise ImpactInputError(f"{where}: missing key {key!r}")
+        try:
+            mass = float(table["test_mass_kg"])
+        except (TypeError, ValueError):
+            raise ImpactInputError(
+                f"{where}: test_mass_kg must be a number, got {table['test_mass_kg']!r}"
+            ) from None
+        knots = table["knots"]
+        rows = []
+        for i, row in enumerate(knots if isinstance(knots, list) else [None]):
+            if not (isinstance(row, list) and len(row) == 3 and all(isinstance(v, int | float) for v in row)):
+                raise ImpactInputError(f"{where}: knot {i} must be [x_mm, z_mm, tangent_deg], got {row!r}")
+            rows.append([float(v) for v in row])
+        data = np.array(rows)
+        if len(data) < 2:
+            raise ImpactInputError(f"{where}: need at least 2 knots, got {len(data)}")
+        if np.any(data[:, 1] < 0):
+            i = int(np.argmin(data[:, 1]))
+            raise ImpactInputError(f"{where}: knot {i} lies below the ground (z_mm = {data[i, 1]})")
+        try:
+            profile = BezierProfile(knots=data[:, :2] * 1e-3, tangents=np.radians(data[:, 2]))
+        except ImpactInputError as error:
+            raise ImpactInputError(f"{where}: {error}") from None
+        try:
+            return cls(
+                category=category,
+                name=str(table.get("name", category)),
+                test_mass=mass,
+                profile=profile,
+                regions=tuple(regions),
+                half_width=float(table.get("half_width_mm", DEFAULT_HALF_WIDTH * 1e3)) * 1e-3,
+                source=str(path),
+            )
+        except ImpactInputError as error:
+            raise ImpactInputError(f"{where}: {error}") from None
+
+    def with_foam(self, parameters: Mapping[str, Any]) -> GenericVehicle:
+        """Return a copy whose foam regions use ``parameters``.
+
+        ``parameters`` maps region -> ``FoamParameters`` or ``FitResult`` (its ``.parameters`` is used);
+        regions left out keep the published parameters.
+        """
+        foam: dict[str, Any] = dict(self.foam or {})
+        for region, value in parameters.items():
+            if region not in FOAM_REGIONS:
+                raise ImpactInputError(
+                    f"{region!r} is not a foam region; use one of {', '.join(FOAM_REGIONS)}"
+                )
+            foam[region] = getattr(value, "parameters", value)
+        return replace(self, foam=foam)
+
+    def foam_parameters(self) -> dict[str, Any]:
+        """Foam-layer parameters of every foam region present (``FoamParameters``, SI)."""
+        from pedcert.corridors import published_parameters
+
+        out: dict[str, Any] = {}
+        for region in dict.fromkeys(self.regions):
+            if region in FOAM_REGIONS:
+                given = None if self.foam is None else self.foam.get(region)
+                out[region] = given if given is not None else published_parameters(region)
+        return out
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def region_names(self) -> tuple[str, ...]:
+        """Distinct region names in profile order."""
+        return tuple(dict.fromkeys(self.regions))
+
+    def region_of_segment(self, segment: np.ndarray) -> np.ndarray:
+        """Index into :attr:`region_names` of each profile segment index in ``segment``."""
+        lookup = np.array([self.region_names.index(r) for r in self.regions])
+        return lookup[np.asarray(segment, dtype=int)]
+
+    def outline(self) -> np.ndarray:
+        """Return the midsection polyline (x, z) [m], shape (N, 2), for plots."""
+        return self.profile.polyline
+
+    def distance(self, points_xz: np.ndarray) -> ProfileDistance:
+        """Signed distance [m] of points (x, z), vehicle frame, to the outer surface (positive outside)."""
+        return self.profile.distance(points_xz)
+
+    def wrap_around_distance(self, point_xz: np.ndarray) -> float:
+        """Wrap-around distance WAD [m] of a point on (or near) the front, measured from the ground.
+
+        WAD = height of the lowest knot above ground (the tape runs vertically from the ground to the spoiler
+        bottom) + arc length along the profile to the closest point (*project assumption*: the tape follows
+        the convex outer profile of the midsection).
+        """
+        d = self.profile.distance(np.asarray(point_xz, dtype=float).reshape(1, 2))
+        return float(self.profile.knots[0, 1] + d.arclength[0])
