@@ -71,7 +71,7 @@ def test_distance_equals_brute_force(points, category):
 
 def test_sign_and_normal_at_bumper_and_bonnet():
     vehicle = GenericVehicle.load("FC")
-    d = vehicle.distance(np.array([[0.1, 0.5], [0.02, 0.6], [-0.8, 1.0], [-0.8, 0.8]]))
+    d = vehicle.distance(np.array([[0.1, 0.5], [-0.03, 0.67], [-0.8, 1.0], [-0.8, 0.8]]))
     np.testing.assert_array_equal(np.sign(d.distance), [1, 1, 1, -1])
     assert d.normal[0, 0] > 0.99  # the bumper faces forward
     assert d.normal[2, 1] > 0.95  # the bonnet faces up
