@@ -1,0 +1,486 @@
+"""The case runner behind every multi-case command: any ``concurrent.futures.Executor``, resumable, atomic.
+
+A *sweep* runs one picklable, module-level case function over a list of :class:`Case` (a file-system-safe
+``key`` and JSON-able ``params``) on an executor:
+
+- by default a local :class:`~concurrent.futures.ProcessPoolExecutor` on all cores;
+- with ``scheduler="tcp://HOST:PORT"`` the executor of a ``dask.distributed.Client`` connected to that
+  scheduler, so the same command scales out to a cluster (``pip install 'pedcert[cluster]'``);
+- or any executor the caller passes (a ``LocalCluster``'s client executor, a thread pool in a notebook).
+
+Output folder layout (``out_dir``)::
+
+    cases/<key>/case.json        key, params, wall time [s], host and process of the finished case
+    cases/<key>/...              whatever the ``save`` callback writes (for impact cases: a run folder)
+    cases/<key>.failed.json      a failed case: its params, the error and the worker's traceback
+    sweep.json                   the outcome of every case of the last invocation
+
+Every finished case is saved in the parent process as soon as its future completes, into a hidden temporary
+folder that is renamed to ``cases/<key>`` only when complete, so a case folder is either whole or absent,
+whatever happens (Ctrl-C, a killed process, a full disk). Running the same sweep again skips every case whose
+folder exists with the same params (resume); failed cases are run again. A case function that raises is
+recorded with its error and traceback and the other cases go on; :meth:`SweepResult.summary` lists the
+failures.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import json
+import os
+import re
+import shutil
+import socket
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pedcert.atomic import write_text
+from pedcert.errors import InputError, SolverError
+
+__all__ = [
+    "Case",
+    "CaseOutcome",
+    "SweepError",
+    "SweepInputError",
+    "SweepResult",
+    "load_json_result",
+    "open_executor",
+    "run_sweep",
+    "save_json_result",
+]
+
+_KEY = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._=+-]*$")
+_SCHEDULER = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/]+(:\d+)?/?$")
+CASE_FILE = "case.json"
+RESULT_FILE = "result.json"
+
+
+class SweepInputError(InputError):
+    """A sweep was set up wrongly: bad case key, clashing output folder, unreachable scheduler."""
+
+
+class SweepError(SolverError):
+    """Cases of a sweep failed and the caller asked for that to be an error."""
+
+
+@dataclass(frozen=True)
+class Case:
+    """One case of a sweep.
+
+    Attributes
+    ----------
+    key : str
+        File-system-safe, unique name of the case: letters, digits and ``. _ = + -`` (``FC_40kmh``). It names
+        the case folder ``cases/<key>``.
+    params : Mapping[str, Any]
+        The case function's only argument; must be JSON-able (it is stored in ``case.json`` and compared on
+        resume) and picklable (it travels to the worker). Units as the case function documents them.
+    """
+
+    key: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.key, str) or not _KEY.match(self.key):
+            raise SweepInputError(
+                f"case key {self.key!r} is not a file-system-safe name: use letters, digits and . _ = + - "
+                "only, starting with a letter or digit (for example 'FC_40kmh')"
+            )
+        try:
+            json.dumps(dict(self.params), sort_keys=True, allow_nan=False)
+        except (TypeError, ValueError) as error:
+            raise SweepInputError(
+                f"params of case {self.key!r} are not JSON-able ({error}): use numbers, strings, lists and "
+                "dicts (convert numpy scalars with float())"
+            ) from error
+
+
+@dataclass(frozen=True)
+class CaseOutcome:
+    """What happened to one case in one invocation of :func:`run_sweep`.
+
+    Attributes
+    ----------
+    key : str
+        The case key.
+    status : str
+        ``"done"`` (computed now), ``"resumed"`` (finished by an earlier invocation, skipped) or ``"failed"``.
+    folder : pathlib.Path | None
+        ``cases/<key>`` for done and resumed cases, None for failed ones.
+    elapsed : float
+        Wall time of the case function on its worker [s] (for a resumed case: as recorded then).
+    error : str | None
+        ``"ExceptionType: message"`` of a failed case.
+    """
+
+    key: str
+    status: str
+    folder: Path | None
+    elapsed: float
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True when the case has a complete folder (done now or resumed)."""
+        return self.status in ("done", "resumed")
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """The outcome of a sweep: one :class:`CaseOutcome` per case, in the order the cases were given.
+
+    Attributes
+    ----------
+    out_dir : pathlib.Path
+        The sweep's output folder.
+    outcomes : tuple[CaseOutcome, ...]
+        One per case, in the given order.
+    wall_time : float
+        Wall time of the whole invocation [s].
+    executor : str
+        A description of the executor that ran the cases.
+    """
+
+    out_dir: Path
+    outcomes: tuple[CaseOutcome, ...]
+    wall_time: float
+    executor: str
+
+    @property
+    def failures(self) -> tuple[CaseOutcome, ...]:
+        """The failed cases."""
+        return tuple(o for o in self.outcomes if o.status == "failed")
+
+    @property
+    def computed(self) -> tuple[CaseOutcome, ...]:
+        """The cases computed in this invocation."""
+        return tuple(o for o in self.outcomes if o.status == "done")
+
+    @property
+    def resumed(self) -> tuple[CaseOutcome, ...]:
+        """The cases skipped because an earlier invocation finished them."""
+        return tuple(o for o in self.outcomes if o.status == "resumed")
+
+    @property
+    def folders(self) -> dict[str, Path]:
+        """Case key -> case folder, for every case that has a complete folder."""
+        return {o.key: o.folder for o in self.outcomes if o.ok and o.folder is not None}
+
+    def cases_per_minute(self) -> float:
+        """Throughput of the cases computed in this invocation [1/min] (0 when none were computed)."""
+        n = len(self.computed)
+        return 60.0 * n / self.wall_time if n and self.wall_time > 0 else 0.0
+
+    def summary(self) -> str:
+        """Describe the sweep: counts, wall time, executor, and one line per failure with its error."""
+        lines = [
+            f"{len(self.outcomes)} cases: {len(self.computed)} computed, {len(self.resumed)} resumed, "
+            f"{len(self.failures)} failed in {self.wall_time:.1f} s on {self.executor}; "
+            f"case folders in {self.out_dir / 'cases'}"
+        ]
+        for failure in self.failures:
+            lines.append(f"  FAILED {failure.key}: {failure.error}")
+        if self.failures:
+            lines.append(
+                f"  details in {self.out_dir / 'cases'}/<key>.failed.json; rerun the same command to retry "
+                "the failed cases (finished ones are skipped)"
+            )
+        return "\n".join(lines)
+
+    def raise_if_failed(self) -> SweepResult:
+        """Return self, or raise :class:`SweepError` naming the failed cases."""
+        if self.failures:
+            names = ", ".join(f"{f.key} ({f.error})" for f in self.failures)
+            raise SweepError(
+                f"{len(self.failures)} of {len(self.outcomes)} cases failed: {names}; see "
+                f"{self.out_dir / 'cases'}/<key>.failed.json and rerun to retry them"
+            )
+        return self
+
+
+def save_json_result(result: Any, folder: Path) -> None:
+    """Default ``save`` callback: write a JSON-able case result to ``folder/result.json``."""
+    write_text(folder / RESULT_FILE, json.dumps(result, indent=2, sort_keys=True, allow_nan=True) + "\n")
+
+
+def load_json_result(folder: Path) -> Any:
+    """Read what :func:`save_json_result` wrote."""
+    return json.loads((Path(folder) / RESULT_FILE).read_text(encoding="utf-8"))
+
+
+def _normalise(params: Mapping[str, Any]) -> str:
+    return json.dumps(dict(params), sort_keys=True, allow_nan=False)
+
+
+def _run_case(function: Callable[[Mapping[str, Any]], Any], params: Mapping[str, Any]) -> dict[str, Any]:
+    """Run on the worker: call the case function, never raise (the error travels back as data)."""
+    start = time.perf_counter()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    try:
+        result = function(params)
+    except Exception as error:  # a failing case is data, not a crash of the sweep
+        return {
+            "ok": False,
+            "error": f"{type(error).__name__}: {' '.join(str(error).split())}",
+            "traceback": traceback.format_exc(),
+            "elapsed": time.perf_counter() - start,
+            "worker": worker,
+        }
+    return {"ok": True, "result": result, "elapsed": time.perf_counter() - start, "worker": worker}
+
+
+@contextlib.contextmanager
+def open_executor(
+    scheduler: str | None = None, workers: int | None = None, connect_timeout: float = 10.0
+) -> Iterator[cf.Executor]:
+    """Open the executor a sweep runs on and close it afterwards.
+
+    Parameters
+    ----------
+    scheduler : str | None
+        None for a local process pool; ``"tcp://HOST:PORT"`` for the scheduler of a Dask distributed cluster
+        (started with ``dask scheduler`` and ``dask worker tcp://HOST:PORT``).
+    workers : int | None
+        Processes of the local pool (default: all cores); ignored with a scheduler (the cluster decides).
+    connect_timeout : float
+        How long to wait for the scheduler to answer [s].
+
+    Raises
+    ------
+    SweepInputError
+        A malformed scheduler address, Dask not installed, or no scheduler answering at the address.
+    """
+    if scheduler is None:
+        n = (os.cpu_count() or 1) if workers is None else int(workers)
+        if n < 1:
+            raise SweepInputError(f"workers must be at least 1, got {workers}: pass --workers 1 or more")
+        with cf.ProcessPoolExecutor(max_workers=n) as pool:
+            yield pool
+        return
+    if not _SCHEDULER.match(scheduler):
+        raise SweepInputError(
+            f"scheduler address {scheduler!r} is not of the form tcp://HOST:PORT (for example tcp://10.0.0.5:8786)"
+        )
+    try:
+        from dask.distributed import Client
+    except ImportError as error:
+        raise SweepInputError(
+            f"--scheduler {scheduler} needs dask.distributed, which is not installed ({error}): "
+            "pip install 'pedcert[cluster]'"
+        ) from error
+    try:
+        client = Client(scheduler, timeout=f"{connect_timeout}s")
+    except (OSError, TimeoutError) as error:
+        raise SweepInputError(
+            f"no Dask scheduler answered at {scheduler} within {connect_timeout:g} s "
+            f"({type(error).__name__}: {error}): start one with 'dask scheduler' and workers with "
+            "'dask worker <address>', or drop --scheduler to run locally"
+        ) from error
+    try:
+        yield client.get_executor(pure=False)
+    finally:
+        client.close()
+
+
+def _describe(executor: cf.Executor) -> str:
+    if isinstance(executor, cf.ProcessPoolExecutor):
+        return f"local process pool ({executor._max_workers} workers)"
+    client = getattr(executor, "_client", None)
+    if client is not None:
+        return (
+            f"Dask cluster at {client.scheduler.address} ({len(client.scheduler_info()['workers'])} workers)"
+        )
+    return type(executor).__name__
+
+
+def _finished(case_dir: Path, case: Case) -> dict[str, Any] | None:
+    """Read the record of a finished case folder (None if absent); other params are an error."""
+    record_path = case_dir / CASE_FILE
+    if not record_path.is_file():
+        return None
+    record = json.loads(record_path.read_text(encoding="utf-8"))
+    if _normalise(record.get("params", {})) != _normalise(case.params):
+        raise SweepInputError(
+            f"{case_dir} holds case {case.key!r} computed with params {record.get('params')}, not "
+            f"{dict(case.params)}: write to another output folder (-o) or delete {case_dir} to recompute it"
+        )
+    return record
+
+
+def _store(
+    case: Case,
+    cases_dir: Path,
+    reply: dict[str, Any],
+    save: Callable[[Any, Path], None],
+) -> CaseOutcome:
+    """Save one finished case atomically (a hidden folder renamed into place) or record its failure."""
+    failed_path = cases_dir / f"{case.key}.failed.json"
+    if reply["ok"]:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{case.key}.tmp-", dir=cases_dir))
+        try:
+            save(reply["result"], tmp)
+            record = {
+                "key": case.key,
+                "params": dict(case.params),
+                "elapsed_s": reply["elapsed"],
+                "worker": reply["worker"],
+                "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            }
+            write_text(tmp / CASE_FILE, json.dumps(record, indent=2, sort_keys=True) + "\n")
+            final = cases_dir / case.key
+            if final.exists():
+                shutil.rmtree(final)
+            os.replace(tmp, final)
+        except BaseException as error:
+            shutil.rmtree(tmp, ignore_errors=True)
+            if isinstance(error, Exception):
+                reply = {
+                    "ok": False,
+                    "error": f"saving the result failed: {type(error).__name__}: {error}",
+                    "traceback": traceback.format_exc(),
+                    "elapsed": reply["elapsed"],
+                    "worker": reply["worker"],
+                }
+                return _store(case, cases_dir, reply, save)
+            raise
+        failed_path.unlink(missing_ok=True)
+        return CaseOutcome(case.key, "done", final, reply["elapsed"])
+    record = {
+        "key": case.key,
+        "params": dict(case.params),
+        "error": reply["error"],
+        "traceback": reply.get("traceback", ""),
+        "elapsed_s": reply["elapsed"],
+        "worker": reply.get("worker", ""),
+    }
+    write_text(failed_path, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    return CaseOutcome(case.key, "failed", None, reply["elapsed"], reply["error"])
+
+
+def run_sweep(
+    function: Callable[[Mapping[str, Any]], Any],
+    cases: Sequence[Case],
+    out_dir: str | os.PathLike[str],
+    *,
+    save: Callable[[Any, Path], None] = save_json_result,
+    executor: cf.Executor | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    description: str = "cases",
+) -> SweepResult:
+    """Run ``function(case.params)`` for every case not finished yet, saving each result as it completes.
+
+    Parameters
+    ----------
+    function : callable
+        A picklable (module-level) function of one case's ``params``; its return value travels back to this
+        process (pickled) and is passed to ``save``.
+    cases : sequence of Case
+        The cases; keys must be unique.
+    out_dir : path
+        The sweep's output folder (see the module docstring for its layout); created if missing.
+    save : callable
+        ``save(result, folder)`` writes one result into a fresh folder (default: ``result.json``). Runs in
+        this process; the folder is renamed to ``cases/<key>`` only after it returns.
+    executor : concurrent.futures.Executor | None
+        Run on this executor (left open); otherwise one is opened with :func:`open_executor`.
+    scheduler, workers
+        Passed to :func:`open_executor` when no executor is given.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    description : str
+        The progress bar's label.
+
+    Returns
+    -------
+    SweepResult
+        One outcome per case; failures are listed, not raised (see :meth:`SweepResult.raise_if_failed`).
+    """
+    start = time.perf_counter()
+    cases = list(cases)
+    keys = [c.key for c in cases]
+    duplicates = sorted({k for k in keys if keys.count(k) > 1})
+    if duplicates:
+        raise SweepInputError(f"case keys must be unique, these repeat: {duplicates}")
+    out = Path(out_dir)
+    cases_dir = out / "cases"
+    cases_dir.mkdir(parents=True, exist_ok=True)
+    for stale in cases_dir.glob(".*.tmp-*"):  # left by a killed invocation: never complete
+        shutil.rmtree(stale, ignore_errors=True)
+
+    outcomes: dict[str, CaseOutcome] = {}
+    pending: list[Case] = []
+    for case in cases:
+        record = _finished(cases_dir / case.key, case)
+        if record is None:
+            pending.append(case)
+        else:
+            outcomes[case.key] = CaseOutcome(
+                case.key, "resumed", cases_dir / case.key, float(record.get("elapsed_s", 0.0))
+            )
+
+    with contextlib.ExitStack() as stack:
+        if executor is None and pending:
+            executor = stack.enter_context(open_executor(scheduler, workers))
+        described = _describe(executor) if executor is not None else "no executor (all cases resumed)"
+        if pending:
+            outcomes.update(_execute(function, pending, cases_dir, executor, save, progress, description))
+    result = SweepResult(out, tuple(outcomes[k] for k in keys), time.perf_counter() - start, described)
+    summary = {
+        "executor": result.executor,
+        "wall_time_s": result.wall_time,
+        "cases": [
+            {"key": o.key, "status": o.status, "elapsed_s": o.elapsed, "error": o.error}
+            for o in result.outcomes
+        ],
+    }
+    write_text(out / "sweep.json", json.dumps(summary, indent=2) + "\n")
+    return result
+
+
+def _execute(
+    function: Callable[[Mapping[str, Any]], Any],
+    pending: list[Case],
+    cases_dir: Path,
+    executor: cf.Executor,
+    save: Callable[[Any, Path], None],
+    progress: bool,
+    description: str,
+) -> dict[str, CaseOutcome]:
+    from tqdm.auto import tqdm
+
+    outcomes: dict[str, CaseOutcome] = {}
+    futures: dict[cf.Future, Case] = {
+        executor.submit(_run_case, function, case.params): case for case in pending
+    }
+    try:
+        with tqdm(
+            total=len(pending), desc=description, unit="case", disable=not progress, leave=False
+        ) as bar:
+            for future in cf.as_completed(futures):
+                case = futures[future]
+                try:
+                    reply = future.result()
+                except Exception as error:  # the worker itself died (segfault, out of memory, lost node)
+                    reply = {
+                        "ok": False,
+                        "error": f"worker lost: {type(error).__name__}: {error}",
+                        "traceback": traceback.format_exc(),
+                        "elapsed": 0.0,
+                    }
+                outcomes[case.key] = _store(case, cases_dir, reply, save)
+                bar.update()
+                if not reply["ok"]:
+                    bar.set_postfix(failed=sum(not o.ok for o in outcomes.values()))
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        raise
+    return outcomes

@@ -1,0 +1,207 @@
+"""The sweep engine: local pool and Dask give identical results, resume after a kill, failures recorded."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pedcert.impact.sweep import (
+    Case,
+    SweepError,
+    SweepInputError,
+    load_json_result,
+    open_executor,
+    run_sweep,
+)
+
+
+def oscillator_case(params):
+    """A cheap but real computation: damped oscillator by semi-implicit Euler; deterministic floats."""
+    k, c, dt = float(params["k"]), float(params["c"]), 1e-4
+    x, v, peak = 0.0, float(params["v0"]), 0.0
+    for _ in range(2000):
+        v += dt * (-k * x - c * v)
+        x += dt * v
+        peak = max(peak, abs(x))
+    if params.get("fail"):
+        raise ValueError(f"case asked to fail with k={k}")
+    return {"x_end": x, "peak": peak, "pid": os.getpid()}
+
+
+def counting_case(params):
+    """Record every call as a file (so calls in any process are counted), then compute."""
+    log = Path(params["log"])
+    log.mkdir(parents=True, exist_ok=True)
+    (log / f"{params['k']}-{os.getpid()}-{time.monotonic_ns()}").touch()
+    time.sleep(float(params.get("sleep", 0.0)))
+    return oscillator_case(params)
+
+
+def _cases(n=6, **extra):
+    return [
+        Case(f"k{k}", {"k": float(k), "c": 2.0, "v0": 1.0, **extra}) for k in range(100, 100 + 50 * n, 50)
+    ]
+
+
+def _results(result):
+    return {
+        key: {k: v for k, v in load_json_result(folder).items() if k != "pid"}
+        for key, folder in result.folders.items()
+    }
+
+
+def test_local_pool_runs_every_case_and_writes_case_folders(tmp_path):
+    result = run_sweep(oscillator_case, _cases(4), tmp_path, workers=2, progress=False)
+    assert [o.status for o in result.outcomes] == ["done"] * 4
+    assert not result.failures
+    for case in _cases(4):
+        record = json.loads((tmp_path / "cases" / case.key / "case.json").read_text())
+        assert record["params"] == dict(case.params)
+        expected = oscillator_case(case.params)
+        got = load_json_result(tmp_path / "cases" / case.key)
+        assert got["peak"] == expected["peak"], f"{case.key=}"
+    summary = json.loads((tmp_path / "sweep.json").read_text())
+    assert [c["status"] for c in summary["cases"]] == ["done"] * 4
+    assert "4 computed" in result.summary()
+
+
+def test_dask_local_cluster_gives_results_identical_to_the_local_pool(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    import cloudpickle
+
+    # The workers of a LocalCluster are fresh processes that cannot import this test module by name.
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    cases = _cases(6)
+    local = run_sweep(oscillator_case, cases, tmp_path / "local", workers=2, progress=False)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        # The --scheduler path: connect to the cluster by its tcp:// address.
+        dask = run_sweep(
+            oscillator_case, cases, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False
+        )
+    assert dask.executor == f"Dask cluster at {cluster.scheduler_address} (2 workers)"
+    assert len(dask.computed) == len(cases)
+    assert _results(dask) == _results(local)
+    workers = {load_json_result(f)["pid"] for f in dask.folders.values()}
+    assert os.getpid() not in workers, "cases must run on the cluster's worker processes"
+
+
+@pytest.mark.parametrize("address", ["localhost:8786", "http://h:1", "tcp://"])
+def test_malformed_scheduler_address_is_an_input_error(address, tmp_path):
+    with pytest.raises(SweepInputError, match="tcp://HOST:PORT"), open_executor(address):
+        pass
+
+
+def test_unreachable_scheduler_names_the_fix(tmp_path):
+    pytest.importorskip("dask.distributed")
+    with (
+        pytest.raises(SweepInputError, match="dask scheduler"),
+        open_executor("tcp://127.0.0.1:9", connect_timeout=1.0),
+    ):
+        pass
+
+
+def test_failing_case_is_recorded_and_the_others_go_on(tmp_path):
+    cases = _cases(3)
+    cases[1] = Case(cases[1].key, {**cases[1].params, "fail": True})
+    result = run_sweep(oscillator_case, cases, tmp_path, workers=2, progress=False)
+    assert [o.status for o in result.outcomes] == ["done", "failed", "done"]
+    (failure,) = result.failures
+    assert failure.error == "ValueError: case asked to fail with k=150.0"
+    record = json.loads((tmp_path / "cases" / f"{failure.key}.failed.json").read_text())
+    assert "oscillator_case" in record["traceback"]
+    assert not (tmp_path / "cases" / failure.key).exists()
+    assert f"FAILED {failure.key}: ValueError" in result.summary()
+    with pytest.raises(SweepError, match=failure.key):
+        result.raise_if_failed()
+    # Fixed and rerun: only the failed case is computed, and its failure record goes away.
+    cases[1] = Case(cases[1].key, {**cases[1].params, "fail": False})
+    with pytest.raises(SweepInputError, match="computed with params"):
+        run_sweep(oscillator_case, [Case(cases[0].key, {"k": 1.0})], tmp_path, workers=1, progress=False)
+    cases[1] = Case(cases[1].key, {k: v for k, v in cases[1].params.items() if k != "fail"})
+    again = run_sweep(oscillator_case, cases, tmp_path, workers=1, progress=False)
+    assert [o.status for o in again.outcomes] == ["resumed", "done", "resumed"]
+    assert not (tmp_path / "cases" / f"{failure.key}.failed.json").exists()
+
+
+def test_a_sweep_killed_part_way_resumes_without_recomputing_finished_cases(tmp_path):
+    log = tmp_path / "calls"
+    out = tmp_path / "sweep"
+    n_cases = 8
+    script = textwrap.dedent(
+        f"""
+        import sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_procedure_sweep import _cases, counting_case
+        from pedcert.impact.sweep import run_sweep
+        run_sweep(counting_case, _cases({n_cases}, log={str(log)!r}, sleep=0.3), {str(out)!r},
+                  workers=1, progress=False)
+        """
+    )
+    process = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    cases_dir = out / "cases"
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline:
+            if cases_dir.is_dir() and sum(1 for p in cases_dir.iterdir() if not p.name.startswith(".")) >= 3:
+                break
+            assert process.poll() is None, "the sweep ended before it could be killed"
+            time.sleep(0.05)
+        os.killpg(process.pid, signal.SIGKILL)
+    finally:
+        process.wait(timeout=30)
+    finished = {p.name for p in cases_dir.iterdir() if not p.name.startswith(".")}
+    assert 3 <= len(finished) < n_cases, finished
+    calls_before = len(list(log.iterdir()))
+
+    with cf.ThreadPoolExecutor(1) as pool:  # same process: the call log is exact
+        result = run_sweep(
+            counting_case, _cases(n_cases, log=str(log), sleep=0.3), out, executor=pool, progress=False
+        )
+    resumed = {o.key for o in result.resumed}
+    assert resumed == finished
+    assert {o.key for o in result.computed} == {c.key for c in _cases(n_cases)} - finished
+    calls_after = len(list(log.iterdir()))
+    assert calls_after - calls_before == n_cases - len(finished)
+    assert not any(p.name.startswith(".") for p in cases_dir.iterdir()), "stale temporary folders left"
+    for case in _cases(n_cases):
+        got = load_json_result(cases_dir / case.key)["peak"]
+        np.testing.assert_equal(got, oscillator_case(case.params)["peak"], err_msg=f"peak of {case.key}")
+
+
+@pytest.mark.parametrize("key", ["", "a/b", "../x", ".hidden", "a b"])
+def test_unsafe_case_keys_are_rejected(key):
+    with pytest.raises(SweepInputError, match="file-system-safe"):
+        Case(key, {})
+
+
+def test_non_json_params_and_duplicate_keys_are_rejected(tmp_path):
+    with pytest.raises(SweepInputError, match="JSON-able"):
+        Case("a", {"x": object()})
+    with pytest.raises(SweepInputError, match="unique"):
+        run_sweep(oscillator_case, [Case("a", {}), Case("a", {})], tmp_path, progress=False)
+
+
+def test_failure_of_the_save_callback_is_recorded_and_leaves_no_folder(tmp_path):
+    def broken_save(result, folder):
+        (folder / "partial.txt").write_text("half")
+        raise OSError("disk full")
+
+    with cf.ThreadPoolExecutor(1) as pool:
+        result = run_sweep(
+            oscillator_case, _cases(1), tmp_path, save=broken_save, executor=pool, progress=False
+        )
+    (failure,) = result.failures
+    assert "saving the result failed: OSError: disk full" in failure.error
+    assert sorted(p.name for p in (tmp_path / "cases").iterdir()) == [f"{failure.key}.failed.json"]
