@@ -1,0 +1,127 @@
+"""Python source generated from a CasADi SX Function: the same expression graph, without CasADi's call cost.
+
+A CasADi ``Function`` call from Python costs about 60-100 us whatever the expression, too much for a function
+the impact integrator evaluates every time step. :func:`generate_python` walks the SX algorithm of a
+Function (its instruction list) and emits two Python functions with the same arguments:
+
+- ``scalar``: plain floats with the ``math`` module (a few microseconds for a few hundred operations);
+- ``vector``: numpy broadcasting over array inputs.
+
+Both evaluate every branch of an ``if_else`` (as CasADi does), so the expressions must be domain safe in
+both branches (clip before ``sqrt``, ``acos``, ``log``). The tests compare both against the CasADi Function.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["GeneratedFunction", "generate_python"]
+
+# op -> (math format, numpy format); {0}, {1} are the operands.
+_OPS: dict[int, tuple[str, str]] = {
+    ca.OP_ASSIGN: ("{0}", "{0}"),
+    ca.OP_ADD: ("{0} + {1}", "{0} + {1}"),
+    ca.OP_SUB: ("{0} - {1}", "{0} - {1}"),
+    ca.OP_MUL: ("{0} * {1}", "{0} * {1}"),
+    ca.OP_DIV: ("{0} / {1}", "{0} / {1}"),
+    ca.OP_NEG: ("-{0}", "-{0}"),
+    ca.OP_EXP: ("_m.exp({0})", "_np.exp({0})"),
+    ca.OP_LOG: ("_m.log({0})", "_np.log({0})"),
+    ca.OP_POW: ("{0} ** {1}", "_np.power({0}, {1})"),
+    ca.OP_CONSTPOW: ("{0} ** {1}", "_np.power({0}, {1})"),
+    ca.OP_SQRT: ("_m.sqrt({0})", "_np.sqrt({0})"),
+    ca.OP_SQ: ("{0} * {0}", "{0} * {0}"),
+    ca.OP_TWICE: ("2.0 * {0}", "2.0 * {0}"),
+    ca.OP_SIN: ("_m.sin({0})", "_np.sin({0})"),
+    ca.OP_COS: ("_m.cos({0})", "_np.cos({0})"),
+    ca.OP_ASIN: ("_m.asin({0})", "_np.arcsin({0})"),
+    ca.OP_ACOS: ("_m.acos({0})", "_np.arccos({0})"),
+    ca.OP_ATAN: ("_m.atan({0})", "_np.arctan({0})"),
+    ca.OP_LT: ("float({0} < {1})", "_np.less({0}, {1}) * 1.0"),
+    ca.OP_LE: ("float({0} <= {1})", "_np.less_equal({0}, {1}) * 1.0"),
+    ca.OP_EQ: ("float({0} == {1})", "_np.equal({0}, {1}) * 1.0"),
+    ca.OP_NE: ("float({0} != {1})", "_np.not_equal({0}, {1}) * 1.0"),
+    ca.OP_NOT: ("float(not {0})", "_np.logical_not({0}) * 1.0"),
+    ca.OP_AND: ("float(bool({0}) and bool({1}))", "_np.logical_and({0}, {1}) * 1.0"),
+    ca.OP_OR: ("float(bool({0}) or bool({1}))", "_np.logical_or({0}, {1}) * 1.0"),
+    ca.OP_FABS: ("abs({0})", "_np.abs({0})"),
+    ca.OP_SIGN: ("_sign({0})", "_np.sign({0})"),
+    ca.OP_IF_ELSE_ZERO: ("({1} if {0} else 0.0)", "_np.where({0}, {1}, 0.0)"),
+    ca.OP_FMIN: ("min({0}, {1})", "_np.minimum({0}, {1})"),
+    ca.OP_FMAX: ("max({0}, {1})", "_np.maximum({0}, {1})"),
+    ca.OP_INV: ("1.0 / {0}", "1.0 / {0}"),
+    ca.OP_TANH: ("_m.tanh({0})", "_np.tanh({0})"),
+    ca.OP_ATAN2: ("_m.atan2({0}, {1})", "_np.arctan2({0}, {1})"),
+    ca.OP_HYPOT: ("_m.hypot({0}, {1})", "_np.hypot({0}, {1})"),
+    ca.OP_LOG1P: ("_m.log1p({0})", "_np.log1p({0})"),
+    ca.OP_EXPM1: ("_m.expm1({0})", "_np.expm1({0})"),
+}
+
+
+def _sign(x: float) -> float:
+    return math.copysign(1.0, x) if x != 0.0 else 0.0
+
+
+@dataclass(frozen=True)
+class GeneratedFunction:
+    """Python twins of an SX Function: ``scalar(*args)`` on floats, ``vector(*args)`` on numpy arrays.
+
+    Arguments follow the Function's inputs; a scalar input is a float (or array), a vector input a sequence
+    of floats. Both return a tuple with one value per Function output (scalar outputs only).
+    """
+
+    name: str
+    source: str
+    scalar: Callable[..., tuple]
+    vector: Callable[..., tuple]
+
+
+def generate_python(function: ca.Function) -> GeneratedFunction:
+    """Generate :class:`GeneratedFunction` from an SX ``function`` whose outputs are all scalars."""
+    if not function.is_a("SXFunction"):
+        raise TypeError(f"generate_python needs an SX Function, got {function.class_name()}")
+    for i in range(function.n_out()):
+        if function.nnz_out(i) != 1:
+            raise ValueError(f"output {function.name_out(i)!r} of {function.name()} must be scalar")
+    scalar_inputs = [function.nnz_in(i) == 1 for i in range(function.n_in())]
+    args = ", ".join(f"x{i}" for i in range(function.n_in()))
+    bodies: dict[str, list[str]] = {"scalar": [], "vector": []}
+    for k in range(function.n_instructions()):
+        op = function.instruction_id(k)
+        out = function.instruction_output(k)
+        ins = function.instruction_input(k)
+        for mode, body in bodies.items():
+            if op == ca.OP_INPUT:
+                i, nz = ins
+                source = f"x{i}" if scalar_inputs[i] else f"x{i}[{nz}]"
+                body.append(f"w{out[0]} = {source}")
+            elif op == ca.OP_OUTPUT:
+                body.append(f"y{out[0]} = w{ins[0]}")
+            elif op == ca.OP_CONST:
+                body.append(f"w{out[0]} = {float(function.instruction_constant(k))!r}")
+            elif op in _OPS:
+                template = _OPS[op][0 if mode == "scalar" else 1]
+                operands = [f"w{j}" for j in ins]
+                if op == ca.OP_CONSTPOW and mode == "scalar":
+                    template = "{0} ** {1}"
+                body.append(f"w{out[0]} = " + template.format(*operands))
+            else:
+                raise NotImplementedError(f"CasADi operation {op} in {function.name()} has no Python form")
+    outputs = ", ".join(f"y{i}" for i in range(function.n_out())) + ","
+    lines = []
+    for mode, body in bodies.items():
+        lines.append(f"def {mode}({args}):")
+        lines.extend(f"    {line}" for line in body)
+        lines.append(f"    return ({outputs})")
+        lines.append("")
+    source = "\n".join(lines)
+    namespace: dict[str, object] = {"_m": math, "_np": np, "_sign": _sign}
+    exec(compile(source, f"<generated {function.name()}>", "exec"), namespace)
+    return GeneratedFunction(
+        name=function.name(), source=source, scalar=namespace["scalar"], vector=namespace["vector"]
+    )

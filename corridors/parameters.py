@@ -1,0 +1,205 @@
+"""Generic-vehicle (GV) foam and interface parameter sets, in SI units, and the published sets.
+
+The published sets (``data/gv_foam_parameters.csv``, Table AIV of Klug et al. 2017) are in LS-DYNA units
+(kg, mm, ms, GPa); :func:`published_parameters` converts them to SI: stress GPa -> Pa (x 1e9), length
+mm -> m (x 1e-3), density kg/mm^3 -> kg/m^3 (x 1e9).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import asdict, dataclass, fields, replace
+from functools import cache
+from importlib.resources import files
+
+import numpy as np
+
+from pedcert.corridors.errors import CorridorInputError
+
+__all__ = [
+    "LOAD_CASES",
+    "PARAMETER_NAMES",
+    "PARAMETER_UNITS",
+    "REGIONS",
+    "REGION_LOAD_CASES",
+    "FoamParameters",
+    "published_parameters",
+    "region_of_load_case",
+]
+
+#: GV front regions with a foam layer (windscreen and roof are rigid).
+REGIONS: tuple[str, ...] = ("spoiler", "bumper", "grill", "bonnet_leading_edge", "bonnet")
+
+#: The impactor load cases: region at the vehicle centreline (CL) or at the bumper corner (BC).
+LOAD_CASES: tuple[str, ...] = (
+    "spoiler_CL",
+    "spoiler_BC",
+    "bumper_CL",
+    "bumper_BC",
+    "ble_CL",
+    "ble_BC",
+    "bonnet_CL",
+    "bonnet_BC",
+)
+
+#: Load cases a region is calibrated to by default. The procedure has no impactor load case on the grill,
+#: so the grill has none: fit it to load cases you choose (or to curves of its own).
+REGION_LOAD_CASES: dict[str, tuple[str, ...]] = {
+    "spoiler": ("spoiler_CL", "spoiler_BC"),
+    "bumper": ("bumper_CL", "bumper_BC"),
+    "grill": (),
+    "bonnet_leading_edge": ("ble_CL", "ble_BC"),
+    "bonnet": ("bonnet_CL", "bonnet_BC"),
+}
+
+#: Order of the parameters in the vector the layer model and the fit use.
+PARAMETER_NAMES: tuple[str, ...] = ("t1", "t2", "t3", "e1", "e2", "thickness", "absorption", "offset")
+
+#: SI unit of every FoamParameters field.
+PARAMETER_UNITS: dict[str, str] = {
+    "density": "kg/m^3",
+    "thickness": "m",
+    "t1": "Pa",
+    "t2": "Pa",
+    "t3": "Pa",
+    "e1": "-",
+    "e2": "-",
+    "absorption": "-",
+    "offset": "m",
+}
+
+# LS-DYNA (kg, mm, ms) unit of each CSV abbreviation and its factor to SI.
+_CSV_FIELDS: dict[str, tuple[str, str, float]] = {
+    "RO": ("density", "kg/mm^3", 1e9),
+    "TH": ("thickness", "mm", 1e-3),
+    "T1": ("t1", "GPa", 1e9),
+    "T2": ("t2", "GPa", 1e9),
+    "T3": ("t3", "GPa", 1e9),
+    "E1": ("e1", "-", 1.0),
+    "E2": ("e2", "-", 1.0),
+    "AB": ("absorption", "-", 1.0),
+    "OF": ("offset", "mm", 1e-3),
+}
+
+
+def region_of_load_case(load_case: str) -> str:
+    """Return the GV region a load case strikes (``"ble_CL"`` -> ``"bonnet_leading_edge"``)."""
+    if load_case not in LOAD_CASES:
+        raise CorridorInputError(
+            "unknown load case", value=load_case, fix=f"use one of {', '.join(LOAD_CASES)}"
+        )
+    prefix = load_case.rsplit("_", 1)[0]
+    return {"ble": "bonnet_leading_edge"}.get(prefix, prefix)
+
+
+@dataclass(frozen=True)
+class FoamParameters:
+    """Foam and interface parameters of one GV region, SI units.
+
+    Attributes
+    ----------
+    region
+        One of :data:`REGIONS`.
+    density
+        Foam density RO [kg/m^3].
+    thickness
+        Interface-layer shell thickness TH [m].
+    t1, t2, t3
+        Primary, secondary and tertiary foam stiffness (slopes of the stress-strain law) [Pa].
+    e1, e2
+        Strains at the primary-secondary and secondary-tertiary transitions [-], ``0 < e1 < e2 < 1``.
+    absorption
+        Energy absorption AB [-]: fraction of the loading energy dissipated on unloading, ``0 < AB < 1``.
+    offset
+        Offset OF between interface and compaction layer, the foam depth [m].
+    """
+
+    region: str
+    density: float
+    thickness: float
+    t1: float
+    t2: float
+    t3: float
+    e1: float
+    e2: float
+    absorption: float
+    offset: float
+
+    def __post_init__(self) -> None:
+        if self.region not in REGIONS:
+            raise CorridorInputError("unknown GV region", value=self.region, fix=f"use one of {REGIONS}")
+        for field in fields(self)[1:]:
+            value = getattr(self, field.name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise CorridorInputError(
+                    f"FoamParameters.{field.name} must be positive and finite "
+                    f"[{PARAMETER_UNITS[field.name]}]",
+                    value=value,
+                    fix="pass SI values (Pa, m, kg/m^3); published_parameters() converts LS-DYNA units",
+                )
+        if not self.e1 < self.e2 < 1.0:
+            raise CorridorInputError(
+                "transition strains must satisfy 0 < e1 < e2 < 1",
+                value=(self.e1, self.e2),
+                fix="order the strains: e1 (yield) below e2 (compaction), both below 1",
+            )
+        if not self.absorption < 1.0:
+            raise CorridorInputError(
+                "energy absorption AB must lie in (0, 1)", value=self.absorption, fix="pass AB < 1, e.g. 0.95"
+            )
+
+    def as_vector(self) -> np.ndarray:
+        """Return the parameters in :data:`PARAMETER_NAMES` order (SI), the layer model's input."""
+        return np.array([getattr(self, name) for name in PARAMETER_NAMES], dtype=float)
+
+    def with_vector(self, vector: np.ndarray) -> FoamParameters:
+        """Return a copy with the :data:`PARAMETER_NAMES` values taken from ``vector`` (SI)."""
+        values = np.asarray(vector, dtype=float).ravel()
+        if values.shape != (len(PARAMETER_NAMES),):
+            raise CorridorInputError(
+                "parameter vector has the wrong shape",
+                value=values.shape,
+                fix=f"pass {len(PARAMETER_NAMES)} values in the order {PARAMETER_NAMES}",
+            )
+        return replace(self, **{name: float(v) for name, v in zip(PARAMETER_NAMES, values, strict=True)})
+
+    def to_dict(self) -> dict[str, float | str]:
+        """Return the fields as a JSON-able dict (SI)."""
+        return asdict(self)
+
+    def to_lsdyna_units(self) -> dict[str, float | str]:
+        """Return the parameters keyed by their LS-DYNA abbreviations in kg, mm, ms, GPa."""
+        out: dict[str, float | str] = {"region": self.region}
+        for abbr, (name, _unit, factor) in _CSV_FIELDS.items():
+            out[abbr] = getattr(self, name) / factor
+        return out
+
+
+@cache
+def _published_table() -> dict[str, FoamParameters]:
+    resource = files("pedcert.corridors").joinpath("data", "gv_foam_parameters.csv")
+    lines = [line for line in resource.read_text(encoding="utf-8").splitlines() if not line.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    values: dict[str, dict[str, float]] = {region: {} for region in REGIONS}
+    for row in rows:
+        abbr = row["abbr"]
+        if abbr not in _CSV_FIELDS:
+            continue  # wrapping-interface thicknesses: not part of the reduced-order layer model
+        name, unit, factor = _CSV_FIELDS[abbr]
+        if row["unit"] != unit:
+            raise CorridorInputError(
+                f"gv_foam_parameters.csv: unit of {abbr} changed",
+                value=row["unit"],
+                fix=f"give {abbr} in {unit}",
+            )
+        for region in REGIONS:
+            values[region][name] = float(row[region]) * factor
+    return {region: FoamParameters(region=region, **values[region]) for region in REGIONS}
+
+
+def published_parameters(region: str) -> FoamParameters:
+    """Return the published GV parameter set of ``region`` in SI units (Klug et al. 2017, Table AIV)."""
+    if region not in REGIONS:
+        raise CorridorInputError("unknown GV region", value=region, fix=f"use one of {', '.join(REGIONS)}")
+    return _published_table()[region]
