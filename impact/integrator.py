@@ -1,0 +1,499 @@
+"""Impulse-based time stepping of the pedestrian-vehicle system on Pinocchio's dynamics.
+
+One step of length ``dt`` from ``(q, v)`` (semi-implicit, velocity level, Moreau-Jean type):
+
+1. Kinematics, joint Jacobians, the joint-space inertia ``M`` (CRBA) and the bias ``b = C(q, v) v + g(q)``
+   (RNEA) from Pinocchio; probe positions from the frame placements.
+2. Contact detection, vectorised over all probes: ground plane (``z - r``) and the vehicle's extruded
+   midsection (signed distance minus ``r``, region of the closest point).
+3. Compliant foam forces on probes pressed into a foam region: the GV layer model
+   :func:`pedcert.corridors.layer_force` (loading or unloading branch from each probe's largest deflection,
+   so the hysteresis of the foam is kept), without its end stop.
+4. Passive joint resistance, implicit: ``(M + dt C + dt^2 K) v_free = M v + dt (tau_spring - b + tau_foam)``.
+5. Rigid contacts (ground, compaction end stop at depth OF, windscreen, roof) as unilateral constraints with
+   Coulomb friction, plus Coulomb friction of the foam contacts (bounded by ``mu F_n dt``), solved together
+   for impulses by projected Gauss-Seidel on the Delassus matrix ``J M~^-1 J^T``
+   (:mod:`pedcert.impact.pgs`). Contacts are inelastic; a speculative target ``u_n >= -gap/dt`` lets a
+   contact close exactly, and penetration is removed at the rate ``beta gap / dt``.
+6. ``v+ = v_free + M~^-1 J^T lambda``, ``q+ = integrate(q, v+ dt)``.
+
+The energy account uses the mid-step velocity ``(v + v+)/2``, so the work of every impulse and force class
+adds up exactly to the change of kinetic energy at fixed ``M``: the balance error is the integrator's own
+(configuration dependence of ``M`` and gravity over a step, implicit springs).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import cho_factor, cho_solve
+
+from pedcert.impact.errors import ImpactInputError, SimulationUnstableError
+from pedcert.impact.joint_resistance import BoundJointResistance
+from pedcert.impact.pgs import ContactProblem, solve_pgs
+from pedcert.impact.system import ImpactSystem
+from pedcert.impact.vehicle import FOAM_REGIONS, GenericVehicle
+
+__all__ = ["ENERGY_TERMS", "IntegratorSettings", "RawRun", "integrate"]
+
+#: Columns of the energy account [J].
+ENERGY_TERMS: tuple[str, ...] = (
+    "kinetic",
+    "potential",
+    "joint_spring",
+    "work_foam",
+    "work_contact_normal",
+    "work_friction",
+    "work_joint_damping",
+    "balance_error",
+)
+
+
+@dataclass(frozen=True)
+class IntegratorSettings:
+    """Settings of the time stepper.
+
+    Attributes
+    ----------
+    dt : float
+        Time step [s].
+    friction : float
+        Coulomb friction pedestrian-vehicle [-].
+    ground_friction : float
+        Coulomb friction pedestrian-ground [-].
+    gravity : bool
+        Gravity on (procedure section 4).
+    baumgarte : float
+        Fraction of a penetration removed per step [-].
+    max_probe_speed : float
+        Speed bound [m/s] used for the speculative contact margin ``max_probe_speed dt + 1 mm``.
+    pgs_sweeps : int
+        Largest number of PGS sweeps per step.
+    contacts : bool
+        Contact with ground and vehicle on (off for free-flight checks).
+    energy_blowup : float
+        Stop when the energy balance error exceeds this fraction of the initial kinetic energy [-].
+    """
+
+    dt: float = 1.0e-4
+    friction: float = 0.3
+    ground_friction: float = 0.3
+    gravity: bool = True
+    baumgarte: float = 0.2
+    max_probe_speed: float = 25.0
+    pgs_sweeps: int = 60
+    contacts: bool = True
+    energy_blowup: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt) and 1e-6 <= self.dt <= 2e-3):
+            raise ImpactInputError(f"time step dt = {self.dt} s is outside 1e-6 to 2e-3 s; pass e.g. 1e-4")
+        for name in ("friction", "ground_friction"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0 <= value <= 2):
+                raise ImpactInputError(f"{name} = {value} must lie in 0 to 2")
+
+
+@dataclass(frozen=True)
+class RawRun:
+    """Per-step records of an integration (step ``k`` at time ``k dt``; all SI).
+
+    Attributes
+    ----------
+    time : np.ndarray
+        (N,) [s].
+    sensors : np.ndarray
+        (N, S, 3) sensor positions, global frame [m] (order of ``sensor_names``).
+    sensor_names : tuple[str, ...]
+        Names of the sensors.
+    x_vehicle, v_vehicle : np.ndarray
+        (N,) vehicle position [m] and speed [m/s].
+    region_force : np.ndarray
+        (N, R, 2) contact force (x, z) of each vehicle region on the pedestrian [N].
+    region_names : tuple[str, ...]
+        Names of the regions.
+    head_force : np.ndarray
+        (N, 2) vehicle contact force (x, z) on the head [N].
+    head_contact : np.ndarray
+        (N, 4) first head-vehicle contact point per step (x, z in the vehicle frame [m]) and the head's
+        velocity relative to the vehicle (x, z) [m/s]; NaN where the head does not touch.
+    ground_force : np.ndarray
+        (N, 3) ground reaction on the pedestrian [N].
+    energy : np.ndarray
+        (N, len(ENERGY_TERMS)) the energy account [J], cumulative works.
+    q : np.ndarray
+        (N, nq) configurations.
+    """
+
+    time: np.ndarray
+    sensors: np.ndarray
+    sensor_names: tuple[str, ...]
+    x_vehicle: np.ndarray
+    v_vehicle: np.ndarray
+    region_force: np.ndarray
+    region_names: tuple[str, ...]
+    head_force: np.ndarray
+    head_contact: np.ndarray
+    ground_force: np.ndarray
+    energy: np.ndarray
+    q: np.ndarray
+
+
+def _skew_cross(r: np.ndarray, jac: np.ndarray) -> np.ndarray:
+    """Rows of ``r x J`` for each column of the (3, nv) angular Jacobian ``jac``."""
+    return np.array(
+        [
+            r[1] * jac[2] - r[2] * jac[1],
+            r[2] * jac[0] - r[0] * jac[2],
+            r[0] * jac[1] - r[1] * jac[0],
+        ]
+    )
+
+
+def integrate(
+    system: ImpactSystem,
+    vehicle: GenericVehicle,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    t_end: float,
+    settings: IntegratorSettings,
+    joints: BoundJointResistance | None,
+    foam: Mapping[str, Any],
+    layer_force: Any = None,
+    impactor_type: Any = None,
+    stop_when: Any = None,
+) -> RawRun:
+    """Integrate from ``(q0, v0)`` to ``t_end`` [s] and return the per-step records.
+
+    Parameters
+    ----------
+    system
+        The combined model.
+    vehicle
+        Its vehicle (geometry and regions).
+    q0, v0
+        Initial configuration and velocity of the combined model.
+    t_end
+        End time [s].
+    settings
+        Stepper settings.
+    joints
+        Bound passive joint resistance, or None for free joints.
+    foam
+        Region -> ``FoamParameters`` of the foam regions.
+    layer_force, impactor_type
+        ``pedcert.corridors.layer_force`` and ``Impactor`` (passed in, so this module has no hard import).
+    stop_when
+        Optional callable ``(step, time) -> bool`` to stop early (after the step).
+    """
+    model, data = system.model, system.data
+    dt = settings.dt
+    n_steps = round(t_end / dt) + 1
+    nv = model.nv
+    probes = system.probes
+    radius = probes.radius
+    n_probes = probes.count
+    iv_vehicle = system.iv_vehicle
+    iq_vehicle = system.iq_vehicle
+    gravity_backup = model.gravity.linear.copy()
+    if not settings.gravity:
+        model.gravity.linear = np.zeros(3)
+    region_names = vehicle.region_names
+    n_regions = len(region_names)
+    segment_region = vehicle.region_of_segment(np.arange(vehicle.profile.n_segments))
+    region_is_foam = np.array([r in FOAM_REGIONS for r in region_names])
+    region_params = [foam.get(r) for r in region_names]
+    region_offset = np.array([p.offset if p is not None else np.inf for p in region_params])
+    for r, is_foam, p in zip(region_names, region_is_foam, region_params, strict=True):
+        if is_foam and p is None:
+            raise ImpactInputError(
+                f"no foam parameters for region {r!r}; pass them or use the published ones"
+            )
+    impactors = (
+        [impactor_type(radius=float(radius[i]), length=float(probes.width[i])) for i in range(n_probes)]
+        if impactor_type is not None
+        else None
+    )
+    head_probes = np.array([name == "head" for name in probes.primitive])
+    sensor_ids = [system.sensor_frames[s] for s in system.sensor_frames]
+    sensor_names = tuple(system.sensor_frames)
+    profile_top = float(np.max(vehicle.profile.polyline[:, 1]))
+    first_knot = vehicle.profile.knots[0]
+    profile_length = vehicle.profile.length
+
+    # Records.
+    rec_sensors = np.zeros((n_steps, len(sensor_ids), 3))
+    rec_xv = np.zeros(n_steps)
+    rec_vv = np.zeros(n_steps)
+    rec_region = np.zeros((n_steps, n_regions, 2))
+    rec_head = np.zeros((n_steps, 2))
+    rec_head_contact = np.full((n_steps, 4), np.nan)
+    rec_ground = np.zeros((n_steps, 3))
+    rec_energy = np.zeros((n_steps, len(ENERGY_TERMS)))
+    rec_q = np.zeros((n_steps, model.nq))
+
+    q = np.array(q0, dtype=float)
+    v = np.array(v0, dtype=float)
+    max_deflection = np.zeros(n_probes)
+    deflection_region = np.full(n_probes, -1)
+    warm: dict[tuple[int, int], np.ndarray] = {}
+    works = np.zeros(4)  # foam, contact normal, friction, damping
+    e0 = None
+    ke0 = None
+    margin = settings.max_probe_speed * dt + 1e-3
+    e_y = np.array([0.0, 1.0, 0.0])
+    try:
+        for k in range(n_steps):
+            t = k * dt
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacements(model, data)
+            mass = pin.crba(model, data, q)
+            mass = np.triu(mass) + np.triu(mass, 1).T
+            bias = pin.nonLinearEffects(model, data, q, v)
+            kinetic = 0.5 * float(v @ mass @ v)
+            potential = float(pin.computePotentialEnergy(model, data, q)) if settings.gravity else 0.0
+            terms = joints.evaluate(q, v) if joints is not None else None
+            spring = terms.spring_energy if terms is not None else 0.0
+            if e0 is None:
+                e0 = kinetic + potential + spring
+                ke0 = kinetic
+            total = kinetic + potential + spring
+            error = total - e0 - float(np.sum(works))
+            rec_energy[k] = (kinetic, potential, spring, *works, error)
+            rec_q[k] = q
+            rec_xv[k] = q[iq_vehicle]
+            rec_vv[k] = v[iv_vehicle]
+            for s, fid in enumerate(sensor_ids):
+                rec_sensors[k, s] = data.oMf[fid].translation
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                bad = int(np.flatnonzero(~np.isfinite(v))[0]) if not np.all(np.isfinite(v)) else -1
+                raise SimulationUnstableError(
+                    f"simulation went unstable at t = {t * 1e3:.2f} ms: non-finite state "
+                    f"(velocity index {bad}, joint {_joint_of_v(model, bad)}); try a smaller dt",
+                    time=t,
+                    where=f"velocity index {bad}",
+                )
+            if abs(error) > settings.energy_blowup * max(ke0, 1.0) + 1e3:
+                raise SimulationUnstableError(
+                    f"simulation went unstable at t = {t * 1e3:.2f} ms: energy balance error {error:.1f} J "
+                    f"(initial kinetic energy {ke0:.1f} J); try a smaller dt",
+                    time=t,
+                    where="energy balance",
+                )
+            if k == n_steps - 1 or (stop_when is not None and stop_when(k, t)):
+                n_steps = k + 1
+                break
+
+            # --- forces: gravity/bias, joints, foam
+            force = -bias
+            diag = np.zeros(nv)
+            if terms is not None:
+                force = force + terms.torque - terms.damping_torque
+                diag = dt * terms.damping + dt * dt * terms.stiffness
+            contacts_rows: list[np.ndarray] = []
+            targets: list[float] = []
+            mus: list[float] = []
+            rigid: list[bool] = []
+            bounds: list[float] = []
+            keys: list[tuple[int, int]] = []
+            info: list[
+                tuple[int, int, np.ndarray, int]
+            ] = []  # (kind 0 ground / 1 vehicle, region, normal3, probe)
+            tau_foam = np.zeros(nv)
+            foam_forces = np.zeros((n_regions, 2))
+            head_touch = None
+            if settings.contacts:
+                frames = [data.oMf[f] for f in probes.frame_ids]
+                rot = np.array([f.rotation for f in frames])
+                pos = np.array([f.translation for f in frames])
+                points = probes.world_positions(rot, pos)
+                jac_cache: dict[int, np.ndarray] = {}
+
+                def point_jacobian(i: int, point: np.ndarray, _pos=pos, _cache=jac_cache) -> np.ndarray:
+                    f = int(probes.frame_index[i])
+                    if f not in _cache:
+                        _cache[f] = pin.getFrameJacobian(
+                            model, data, probes.frame_ids[f], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+                        )
+                    jf = _cache[f]
+                    return jf[:3] - _skew_cross(point - _pos[f], jf[3:])
+
+                # Ground.
+                gap_ground = points[:, 2] - radius
+                for i in np.flatnonzero(gap_ground < margin):
+                    c = points[i].copy()
+                    c[2] -= radius[i]
+                    jc = point_jacobian(int(i), c)
+                    rows = np.array([jc[2], jc[0], jc[1]])
+                    g = float(gap_ground[i])
+                    contacts_rows.append(rows)
+                    targets.append(-g / dt if g >= 0 else -settings.baumgarte * g / dt)
+                    mus.append(settings.ground_friction)
+                    rigid.append(True)
+                    bounds.append(0.0)
+                    keys.append((int(i), 0))
+                    info.append((0, -1, np.array([0.0, 0.0, 1.0]), int(i)))
+                # Vehicle.
+                xv = q[iq_vehicle]
+                rel_x = points[:, 0] - xv
+                near = (
+                    (rel_x - radius < margin + 0.02)
+                    & (points[:, 2] - radius < profile_top + margin)
+                    & (np.abs(points[:, 1]) <= vehicle.half_width)
+                )
+                idx = np.flatnonzero(near)
+                if len(idx):
+                    dist = vehicle.distance(np.column_stack([rel_x[idx], points[idx, 2]]))
+                    clearance = dist.distance - radius[idx]
+                    at_start = (dist.arclength <= 1e-9) & (points[idx, 2] < first_knot[1])
+                    at_end = dist.arclength >= profile_length - 1e-9
+                    clearance = np.where(at_start | at_end, np.abs(dist.distance) - radius[idx], clearance)
+                    regions = segment_region[dist.segment]
+                    for j in np.flatnonzero(clearance < margin):
+                        i = int(idx[j])
+                        region = int(regions[j])
+                        n2 = dist.normal[j]
+                        normal = np.array([n2[0], 0.0, n2[1]])
+                        tangent2 = np.array([n2[1], 0.0, -n2[0]])
+                        c = points[i] - radius[i] * normal
+                        jc = point_jacobian(i, c)
+                        jc[0, iv_vehicle] -= 1.0
+                        rows = np.array([normal @ jc, e_y @ jc, tangent2 @ jc])
+                        gap = float(clearance[j])
+                        is_head = bool(head_probes[i])
+                        if region_is_foam[region]:
+                            if deflection_region[i] != region:
+                                deflection_region[i] = region
+                                max_deflection[i] = 0.0
+                            depth = -gap
+                            if depth > 0:
+                                max_deflection[i] = max(max_deflection[i], depth)
+                                fn = float(
+                                    layer_force(
+                                        region_params[region],
+                                        depth,
+                                        float(max_deflection[i]),
+                                        impactors[i],
+                                        include_end_stop=False,
+                                    )
+                                )
+                                if fn > 0:
+                                    tau_foam += rows[0] * fn
+                                    foam_forces[region] += fn * n2
+                                    if is_head:
+                                        rec_head[k] += fn * n2
+                                    contacts_rows.append(rows)
+                                    targets.append(0.0)
+                                    mus.append(settings.friction)
+                                    rigid.append(False)
+                                    bounds.append(settings.friction * fn * dt)
+                                    keys.append((i, 2))
+                                    info.append((1, region, normal, i))
+                            stop_gap = float(region_offset[region]) - depth
+                            if stop_gap < margin:
+                                contacts_rows.append(rows)
+                                targets.append(
+                                    -stop_gap / dt if stop_gap >= 0 else -settings.baumgarte * stop_gap / dt
+                                )
+                                mus.append(settings.friction)
+                                rigid.append(True)
+                                bounds.append(0.0)
+                                keys.append((i, 3))
+                                info.append((1, region, normal, i))
+                        else:
+                            contacts_rows.append(rows)
+                            targets.append(-gap / dt if gap >= 0 else -settings.baumgarte * gap / dt)
+                            mus.append(settings.friction)
+                            rigid.append(True)
+                            bounds.append(0.0)
+                            keys.append((i, 1))
+                            info.append((1, region, normal, i))
+                        if is_head and gap <= 0 and head_touch is None:
+                            head_touch = (dist.closest[j], rows, i)
+            # --- implicit solve
+            m_tilde = mass.copy()
+            m_tilde[np.diag_indices(nv)] += diag
+            factor = cho_factor(m_tilde, lower=False, check_finite=False)
+            rhs = mass @ v + dt * (force + tau_foam)
+            v_free = cho_solve(factor, rhs, check_finite=False)
+            impulses = None
+            if contacts_rows:
+                jac = np.vstack(contacts_rows)
+                minv_jt = cho_solve(factor, jac.T, check_finite=False)
+                problem = ContactProblem(
+                    delassus=jac @ minv_jt,
+                    free_velocity=jac @ v_free,
+                    target=np.array(targets),
+                    mu=np.array(mus),
+                    rigid=np.array(rigid),
+                    bound=np.array(bounds),
+                )
+                start = np.concatenate([warm.get(key, np.zeros(3)) for key in keys])
+                impulses, _ = solve_pgs(problem, start, max_sweeps=settings.pgs_sweeps)
+                v_new = v_free + minv_jt @ impulses
+                warm = {key: impulses[3 * c : 3 * c + 3] for c, key in enumerate(keys)}
+            else:
+                v_new = v_free
+                warm = {}
+            v_mid = 0.5 * (v + v_new)
+            # --- energy account and force records
+            works[0] += dt * float(tau_foam @ v_mid)
+            if terms is not None:
+                works[3] += -dt * float((terms.damping * v_new) @ v_mid)
+            if impulses is not None:
+                u_mid = jac @ v_mid
+                normal_work = impulses[0::3] @ u_mid[0::3]
+                friction_work = impulses[1::3] @ u_mid[1::3] + impulses[2::3] @ u_mid[2::3]
+                works[1] += float(normal_work)
+                works[2] += float(friction_work)
+                for c, (kind, region, normal, i) in enumerate(info):
+                    lam = impulses[3 * c : 3 * c + 3] / dt
+                    if kind == 0:
+                        rec_ground[k] += np.array([lam[1], lam[2], lam[0]])
+                    else:
+                        tangent2 = np.array([normal[2], 0.0, -normal[0]])
+                        f3 = lam[0] * normal + lam[1] * e_y + lam[2] * tangent2
+                        rec_region[k, region] += f3[[0, 2]]
+                        if head_probes[i]:
+                            rec_head[k] += f3[[0, 2]]
+            rec_region[k] += foam_forces
+            if head_touch is not None:
+                point, rows, _ = head_touch
+                head_frame = system.sensor_frames["HC"]
+                jh = pin.getFrameJacobian(model, data, head_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                vel = jh[:3] @ v
+                rec_head_contact[k] = (point[0], point[1], vel[0] - v[iv_vehicle], vel[2])
+            q = pin.integrate(model, q, v_new * dt)
+            v = v_new
+    finally:
+        model.gravity.linear = gravity_backup
+    sl = slice(0, n_steps)
+    return RawRun(
+        time=np.arange(n_steps) * dt,
+        sensors=rec_sensors[sl],
+        sensor_names=sensor_names,
+        x_vehicle=rec_xv[sl],
+        v_vehicle=rec_vv[sl],
+        region_force=rec_region[sl],
+        region_names=region_names,
+        head_force=rec_head[sl],
+        head_contact=rec_head_contact[sl],
+        ground_force=rec_ground[sl],
+        energy=rec_energy[sl],
+        q=rec_q[sl],
+    )
+
+
+def _joint_of_v(model: pin.Model, index: int) -> str:
+    if index < 0:
+        return "none"
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.idx_v <= index < joint.idx_v + joint.nv:
+            return model.names[j]
+    return "unknown"
