@@ -1,0 +1,971 @@
+"""Objective comparison of two models (procedure section 5): HCT, head position, trajectories, forces.
+
+The two models may be two HBMs, one HBM in two codes, or pedcert against a full-FE run. Each side is a
+:class:`ModelResponse` (time histories in SI units, trajectories in the stationary-vehicle view), built from
+
+- a pedcert run folder (:func:`load_response` on a folder with ``summary.json``),
+- an FE result exported to CSV (:func:`read_response_csv`, schema below),
+
+:func:`compare_responses` gives the HCT difference; the distance between the head positions at head impact,
+absolute and as a percentage of the reference head's path length up to its head impact, flagged against the
+15 % corridor SAE J2868 proposes; per-sensor trajectory distances; ISO/TS 18571 ratings (``objective-rating-
+metrics``) of the sensor trajectories and of the total contact force. :func:`plot_overlays` draws both.
+
+:func:`hct_from_time_histories` applies the procedure's HCT definition to any time histories: C is the first
+increase of the bumper contact force; H the first increase of the resultant head acceleration that leads to
+its maximum (head impact), or, where that is not clear, the first non-zero head-vehicle contact force.
+
+CSV schema of an imported response (one file per case; UTF-8; ``#`` lines before the header are metadata
+``# key: value``, for example ``# model: THUMS v4.1`` and ``# code: LS-DYNA R13``)::
+
+    time_ms | time_s                               required, strictly increasing
+    <SENSOR>_<x|y|z>_<mm|m>                        sensor trajectories, stationary-vehicle view, e.g. HC_x_mm
+    force_<region>_<kN|N>                          contact force per vehicle region, e.g. force_bumper_kN
+    force_total_<kN|N>                             optional; default: the sum of the region forces
+    force_head_<kN|N>                              head-vehicle contact force (not added to the total)
+    head_acc_<g|m_s2>  or  head_a<x|y|z>_<g|m_s2>  resultant or components of the head acceleration
+
+Sensor names are those of :mod:`pedcert.posture` (HC, C1, C7, T12, AC, KR, KL, MR, ML, ...). Every sensor
+needs at least x and z. Only sensors present in both responses are compared.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pedcert.impact.errors import ImpactInputError
+
+__all__ = [
+    "ISO_SAMPLE_TIME",
+    "SAE_J2868_CORRIDOR",
+    "ComparisonInputError",
+    "HctEstimate",
+    "Iso18571Rating",
+    "ModelComparison",
+    "ModelResponse",
+    "compare_responses",
+    "hct_from_time_histories",
+    "head_impact_distance",
+    "iso18571_rating",
+    "path_length",
+    "plot_overlays",
+    "read_response_csv",
+    "trajectory_distances",
+    "write_response_csv",
+]
+
+#: SAE J2868: the head position at head impact should lie within 15 % of the head path length.
+SAE_J2868_CORRIDOR = 0.15
+#: ISO/TS 18571 rates signals sampled at 10 kHz [s].
+ISO_SAMPLE_TIME = 1e-4
+G0 = 9.80665  # standard gravity [m/s^2]
+
+
+class ComparisonInputError(ImpactInputError):
+    """An input of a comparison is invalid (imported file, mismatching signals); the message says the fix."""
+
+
+# ----------------------------------------------------------------------------------------------------------
+# HCT from time histories
+# ----------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class HctEstimate:
+    """Head contact time by the procedure's definition (section 5), all times [s].
+
+    Attributes
+    ----------
+    c_time : float
+        C: first increase of the bumper contact force (the last sample before it rises from zero).
+    h_time : float | None
+        H as used for ``hct`` (None when the head never hits).
+    hct : float | None
+        HCT = H - C [s], None when there is no head impact.
+    h_source : str | None
+        ``"head_acceleration"`` or ``"head_contact_force"``: which definition gave ``h_time``.
+    h_from_acceleration : float | None
+        H from the resultant head acceleration (first increase leading to its maximum).
+    h_from_contact_force : float | None
+        H from the head-vehicle contact force (first non-zero value).
+    note : str
+        Why the contact-force definition was used, when it was.
+    """
+
+    c_time: float
+    h_time: float | None
+    hct: float | None
+    h_source: str | None
+    h_from_acceleration: float | None
+    h_from_contact_force: float | None
+    note: str = ""
+
+    @property
+    def hct_ms(self) -> float | None:
+        """HCT [ms] (None without head impact)."""
+        return None if self.hct is None else 1e3 * self.hct
+
+
+def _as_signal(name: str, values: Any, n: int) -> np.ndarray:
+    array = np.asarray(values, dtype=float)
+    if array.shape != (n,):
+        raise ComparisonInputError(
+            f"{name} has shape {array.shape}, expected ({n},) like the time vector: pass one value per sample"
+        )
+    if not np.all(np.isfinite(array)):
+        bad = int(np.flatnonzero(~np.isfinite(array))[0])
+        raise ComparisonInputError(f"{name} is not finite at sample {bad}: remove or repair that sample")
+    return array
+
+
+def _onset_from_zero(signal: np.ndarray, floor: float) -> int | None:
+    """Index of the last sample before ``|signal|`` first exceeds ``floor`` and keeps rising (None: never)."""
+    magnitude = np.abs(signal)
+    above = np.flatnonzero(magnitude > floor)
+    if above.size == 0:
+        return None
+    i = int(above[0])
+    while i > 0 and magnitude[i - 1] < magnitude[i]:
+        i -= 1
+    return i
+
+
+def _onset_of_rise_to_peak(
+    signal: np.ndarray, start: int, level: float, slope_fraction: float
+) -> tuple[int, int]:
+    """Return (onset, peak): the peak after ``start`` and the first increase that leads to it.
+
+    From the last sample at ``level`` of the rise, walk back while the signal still rises by more than
+    ``slope_fraction`` of the steepest per-sample increase before the peak, so a slow drift of the baseline
+    (the head swinging during the wrap) is not taken for the impact.
+    """
+    peak = start + int(np.argmax(signal[start:]))
+    base = float(np.min(signal[start : peak + 1]))
+    threshold = base + level * (float(signal[peak]) - base)
+    below = np.flatnonzero(signal[start : peak + 1] <= threshold)
+    i = start + int(below[-1]) if below.size else start
+    steepest = float(np.max(np.diff(signal[start : peak + 1]), initial=0.0))
+    while i > start and signal[i] - signal[i - 1] > slope_fraction * steepest:
+        i -= 1
+    return i, peak
+
+
+def hct_from_time_histories(
+    time: Any,
+    bumper_force: Any,
+    head_acceleration: Any | None = None,
+    head_contact_force: Any | None = None,
+    *,
+    force_floor: float | None = None,
+    rise_level: float = 0.1,
+    slope_fraction: float = 0.01,
+) -> HctEstimate:
+    """Apply the procedure's HCT definition (section 5) to sampled time histories.
+
+    Parameters
+    ----------
+    time : array (n,)
+        Sample times [s], strictly increasing.
+    bumper_force : array (n,)
+        Bumper contact force [N] (magnitude or normal component). C is the last sample before it first rises
+        above ``force_floor`` (walked back to the foot of that rise).
+    head_acceleration : array (n,) or (n, 3), optional
+        Resultant head acceleration [m/s^2] (or its components). H is the foot of the rise that leads to its
+        maximum after C: the last sample at or below ``rise_level`` of the way from the pre-peak minimum to
+        the peak, walked back while the signal keeps falling steeply (see ``slope_fraction``).
+    head_contact_force : array (n,), optional
+        Head-vehicle contact force [N]; H is its first non-zero sample (the first above ``force_floor``).
+    force_floor : float, optional
+        What counts as non-zero [N]; default 1e-3 of the signal's peak (numerical noise of FE contact output).
+    rise_level : float
+        Fraction of the rise used to find the rise before walking back to its foot (robust to ripple).
+    slope_fraction : float
+        The foot of the rise is where the signal rises by less than this fraction of its steepest per-sample
+        increase (a slow baseline drift is not part of the head impact).
+
+    Returns
+    -------
+    HctEstimate
+        C, H by both definitions and the one used, HCT. The acceleration definition is used unless it is not
+        clear: no acceleration given, or its maximum falls where the head-vehicle contact force is zero (the
+        peak is not the head impact); then the contact-force definition is used.
+
+    Raises
+    ------
+    ComparisonInputError
+        Mismatching shapes, non-finite samples, non-increasing time, a bumper force that never rises, or
+        neither head signal given.
+    """
+    t = np.asarray(time, dtype=float)
+    if t.ndim != 1 or t.size < 3:
+        raise ComparisonInputError(f"time must be a 1-D array of at least 3 samples, got shape {t.shape}")
+    if not np.all(np.diff(t) > 0):
+        bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise ComparisonInputError(
+            f"time is not strictly increasing at sample {bad} ({t[bad - 1]} then {t[bad]} s): "
+            "sort the samples"
+        )
+    n = t.size
+    bumper = _as_signal("bumper_force", bumper_force, n)
+    if head_acceleration is None and head_contact_force is None:
+        raise ComparisonInputError(
+            "HCT needs the head acceleration or the head-vehicle contact force: pass head_acceleration= "
+            "and/or head_contact_force="
+        )
+
+    def floor_of(signal: np.ndarray) -> float:
+        return float(force_floor) if force_floor is not None else 1e-3 * float(np.max(np.abs(signal)))
+
+    c_index = _onset_from_zero(bumper, floor_of(bumper))
+    if c_index is None:
+        raise ComparisonInputError(
+            "the bumper contact force never rises above zero, so C (first bumper contact) is undefined: "
+            "check that the bumper force column is the right one"
+        )
+    c_time = float(t[c_index])
+
+    h_force: float | None = None
+    head_force = None
+    if head_contact_force is not None:
+        head_force = np.abs(_as_signal("head_contact_force", head_contact_force, n))
+        if np.max(head_force) > 0:
+            i = _onset_from_zero(head_force[c_index:], floor_of(head_force))
+            h_force = None if i is None else float(t[c_index + i])
+
+    h_acc: float | None = None
+    note = ""
+    if head_acceleration is not None:
+        acc = np.asarray(head_acceleration, dtype=float)
+        if acc.ndim == 2 and acc.shape[1] == 3 and acc.shape[0] == n:
+            acc = np.linalg.norm(acc, axis=1)
+        acc = _as_signal("head_acceleration", acc, n)
+        onset, peak = _onset_of_rise_to_peak(acc, c_index, rise_level, slope_fraction)
+        if head_force is not None and head_force[peak] <= floor_of(head_force):
+            note = (
+                f"the head acceleration peaks at {1e3 * t[peak]:.1f} ms while the head-vehicle contact force "
+                "is zero, so its maximum is not the head impact: H from the head contact force"
+            )
+        elif acc[peak] > acc[onset]:
+            h_acc = float(t[onset])
+        else:
+            note = "the head acceleration has no rise to a maximum after C: H from the head contact force"
+    elif head_force is not None:
+        note = "no head acceleration given: H from the head contact force"
+
+    if h_acc is not None:
+        h_time, source = h_acc, "head_acceleration"
+    elif h_force is not None:
+        h_time, source = h_force, "head_contact_force"
+    else:
+        h_time, source = None, None
+        note = "no head impact in the signals (the head signals never rise after C)"
+    hct = None if h_time is None else h_time - c_time
+    return HctEstimate(c_time, h_time, hct, source, h_acc, h_force, note)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Responses and their import
+# ----------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ModelResponse:
+    """One model's time histories, SI units, trajectories in the stationary-vehicle view.
+
+    Attributes
+    ----------
+    name : str
+        Label of the model in tables and plots (``"pedcert"``, ``"THUMS LS-DYNA"``).
+    time : np.ndarray (n,)
+        Sample times [s], from the start of the impact.
+    trajectories : Mapping[str, np.ndarray]
+        Sensor name -> positions (n, 3) [m], x along the driving direction with the vehicle's x-displacement
+        subtracted, y left, z up; a component the source does not give is NaN (y of a side-view export).
+    forces : Mapping[str, np.ndarray]
+        Contact force (n,) [N] per vehicle region, with ``"total"`` (all regions).
+    head_contact_force : np.ndarray | None
+        Head-vehicle contact force (n,) [N].
+    head_acceleration : np.ndarray | None
+        Resultant head acceleration (n,) [m/s^2].
+    hct : HctEstimate | None
+        The procedure's HCT; computed from the time histories when not given.
+    metadata : Mapping[str, str]
+        Where the response came from (file, model, code, ...).
+    """
+
+    name: str
+    time: np.ndarray
+    trajectories: Mapping[str, np.ndarray]
+    forces: Mapping[str, np.ndarray]
+    head_contact_force: np.ndarray | None = None
+    head_acceleration: np.ndarray | None = None
+    hct: HctEstimate | None = None
+    metadata: Mapping[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        time = np.asarray(self.time, dtype=float)
+        n = time.size
+        trajectories = {}
+        for sensor, positions in self.trajectories.items():
+            positions = np.asarray(positions, dtype=float)
+            if positions.shape != (n, 3):
+                raise ComparisonInputError(
+                    f"{self.name}: trajectory of {sensor} has shape {positions.shape}, expected ({n}, 3)"
+                )
+            trajectories[sensor] = positions
+        forces = {
+            key: _as_signal(f"{self.name}: force {key}", value, n) for key, value in self.forces.items()
+        }
+        if "total" not in forces and forces:
+            forces["total"] = np.sum(list(forces.values()), axis=0)
+        head_force = self.head_contact_force
+        head_acc = self.head_acceleration
+        head_force = None if head_force is None else _as_signal("head contact force", head_force, n)
+        head_acc = None if head_acc is None else _as_signal("head acceleration", head_acc, n)
+        for array in (time, *trajectories.values(), *forces.values(), head_force, head_acc):
+            if array is not None:
+                array.setflags(write=False)
+        object.__setattr__(self, "time", time)
+        object.__setattr__(self, "trajectories", trajectories)
+        object.__setattr__(self, "forces", forces)
+        object.__setattr__(self, "head_contact_force", head_force)
+        object.__setattr__(self, "head_acceleration", head_acc)
+        object.__setattr__(self, "metadata", dict(self.metadata))
+        if self.hct is None and "bumper" in forces and (head_force is not None or head_acc is not None):
+            object.__setattr__(
+                self, "hct", hct_from_time_histories(time, forces["bumper"], head_acc, head_force)
+            )
+
+    def head_position_at_impact(self) -> np.ndarray | None:
+        """Head centre position at head impact H (3,) [m], None without head impact or HC trajectory."""
+        if self.hct is None or self.hct.h_time is None or "HC" not in self.trajectories:
+            return None
+        return _interp_rows(self.time, self.trajectories["HC"], self.hct.h_time)
+
+
+def _interp_rows(time: np.ndarray, values: np.ndarray, at: float | np.ndarray) -> np.ndarray:
+    at_array = np.atleast_1d(np.asarray(at, dtype=float))
+    out = np.column_stack([np.interp(at_array, time, values[:, k]) for k in range(values.shape[1])])
+    return out[0] if np.ndim(at) == 0 else out
+
+
+_UNITS = {"mm": 1e-3, "m": 1.0, "ms": 1e-3, "s": 1.0, "kN": 1e3, "N": 1.0, "g": G0, "m_s2": 1.0}
+_TIME = re.compile(r"^time_(ms|s)$")
+_TRAJECTORY = re.compile(r"^([A-Za-z][A-Za-z0-9]*(?:_[RL])?)_([xyz])_(mm|m)$")
+_FORCE = re.compile(r"^force_([a-z][a-z0-9_]*?)_(kN|N)$")
+_HEAD_ACC = re.compile(r"^head_(acc|ax|ay|az)_(g|m_s2)$")
+_SCHEMA_HELP = (
+    "columns are time_ms (or time_s), <SENSOR>_<x|y|z>_<mm|m> (e.g. HC_x_mm), force_<region>_<kN|N> (e.g. "
+    "force_bumper_kN, force_head_kN), head_acc_<g|m_s2> or head_a<x|y|z>_<g|m_s2>"
+)
+
+
+def read_response_csv(path: str | Path, name: str | None = None) -> ModelResponse:
+    """Read an FE result exported to CSV (schema in the module docstring) into a :class:`ModelResponse`.
+
+    Parameters
+    ----------
+    path : path
+        The CSV file.
+    name : str, optional
+        Label of the model; default: the ``# model:`` metadata line, else the file name.
+
+    Raises
+    ------
+    ComparisonInputError
+        With the file, the line and the fix: unknown or repeated column, missing time column, a cell that is
+        not a number, a short row, time not increasing, a sensor without x or z, fewer than 3 rows.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ComparisonInputError(f"{path}: no such file: give the path of an exported CSV response")
+    metadata: dict[str, str] = {"source": str(path)}
+    with open(path, encoding="utf-8-sig", newline="") as stream:
+        lines = stream.read().splitlines()
+    line_no = 0
+    while line_no < len(lines) and (not lines[line_no].strip() or lines[line_no].lstrip().startswith("#")):
+        text = lines[line_no].lstrip().lstrip("#").strip()
+        if ":" in text:
+            key, value = text.split(":", 1)
+            metadata[key.strip().lower()] = value.strip()
+        line_no += 1
+    if line_no == len(lines):
+        raise ComparisonInputError(
+            f"{path}: no header line found: the first non-# line must name the columns"
+        )
+    reader = csv.reader(lines[line_no:])
+    header = [h.strip() for h in next(reader)]
+    header_line = line_no + 1
+
+    def fail(line: int, message: str) -> ComparisonInputError:
+        return ComparisonInputError(f"{path}, line {line}: {message}")
+
+    seen: set[str] = set()
+    for column in header:
+        if column in seen:
+            raise fail(header_line, f"column {column!r} appears twice: remove or rename one of them")
+        seen.add(column)
+        if not (
+            _TIME.match(column)
+            or _TRAJECTORY.match(column)
+            or _FORCE.match(column)
+            or _HEAD_ACC.match(column)
+        ):
+            raise fail(header_line, f"column {column!r} is not recognised: {_SCHEMA_HELP}")
+    time_columns = [c for c in header if _TIME.match(c)]
+    if len(time_columns) != 1:
+        raise fail(
+            header_line,
+            f"expected exactly one time column (time_ms or time_s), found {time_columns or 'none'}",
+        )
+    axes_of: dict[str, set[str]] = {}
+    for c in header:
+        if (match := _TRAJECTORY.match(c)) is not None:
+            axes_of.setdefault(match.group(1), set()).add(match.group(2))
+    for sensor, axes in axes_of.items():
+        missing = [axis for axis in "xz" if axis not in axes]
+        if missing:
+            raise fail(
+                header_line,
+                f"sensor {sensor} has no {' or '.join(missing)} column: add {sensor}_{missing[0]}_mm "
+                "(x and z are required, y is optional)",
+            )
+
+    rows: list[list[float]] = []
+    for offset, row in enumerate(reader):
+        line = header_line + 1 + offset
+        if not row or all(not cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise fail(line, f"{len(row)} cells, the header has {len(header)}: fill every column of this row")
+        values = []
+        for column, cell in zip(header, row, strict=True):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise fail(line, f"{column} = {cell.strip()!r} is not a number: fix the cell") from None
+            if not math.isfinite(value):
+                raise fail(line, f"{column} = {cell.strip()!r} is not finite: repair or drop this row")
+            values.append(value)
+        if rows and values[header.index(time_columns[0])] <= rows[-1][header.index(time_columns[0])]:
+            raise fail(
+                line,
+                f"{time_columns[0]} = {values[header.index(time_columns[0])]} does not increase "
+                f"(previous row {rows[-1][header.index(time_columns[0])]}): sort the rows by time and drop "
+                "repeated samples",
+            )
+        rows.append(values)
+    if len(rows) < 3:
+        raise ComparisonInputError(f"{path}: {len(rows)} data rows, need at least 3 samples")
+    data = np.array(rows)
+    column = {
+        c: data[:, k] * _UNITS[c.rsplit("_", 1)[-1] if not c.endswith("m_s2") else "m_s2"]
+        for k, c in enumerate(header)
+    }
+
+    time = column[time_columns[0]]
+    components: dict[str, dict[str, np.ndarray]] = {}
+    forces: dict[str, np.ndarray] = {}
+    head_force = None
+    acc_parts: dict[str, np.ndarray] = {}
+    for c in header:
+        if (match := _TRAJECTORY.match(c)) is not None:
+            components.setdefault(match.group(1), {})[match.group(2)] = column[c]
+        elif (match := _FORCE.match(c)) is not None:
+            if match.group(1) == "head":
+                head_force = column[c]
+            else:
+                forces[match.group(1)] = column[c]
+        elif (match := _HEAD_ACC.match(c)) is not None:
+            acc_parts[match.group(1)] = column[c]
+    trajectories = {}
+    for sensor, parts in components.items():
+        nan = np.full(time.size, np.nan)
+        trajectories[sensor] = np.column_stack([parts["x"], parts.get("y", nan), parts["z"]])
+    head_acc = None
+    if "acc" in acc_parts:
+        head_acc = np.abs(acc_parts["acc"])
+    elif acc_parts:
+        if set(acc_parts) != {"ax", "ay", "az"}:
+            raise fail(
+                header_line,
+                f"head acceleration components {sorted(acc_parts)} incomplete: give ax, ay "
+                "and az, or the resultant head_acc_g",
+            )
+        head_acc = np.linalg.norm(np.column_stack([acc_parts[k] for k in ("ax", "ay", "az")]), axis=1)
+    label = name or metadata.get("model") or path.stem
+    return ModelResponse(label, time, trajectories, forces, head_force, head_acc, metadata=metadata)
+
+
+def write_response_csv(response: ModelResponse, path: str | Path) -> Path:
+    """Write a response in the CSV schema :func:`read_response_csv` reads (mm, ms, kN, g), atomically.
+
+    Metadata become ``# key: value`` lines; a y component that is NaN throughout is left out.
+    """
+    from pedcert.atomic import atomic_write
+
+    columns: list[tuple[str, np.ndarray]] = [("time_ms", 1e3 * response.time)]
+    for sensor, p in response.trajectories.items():
+        for k, axis in enumerate("xyz"):
+            if np.all(np.isfinite(p[:, k])):
+                columns.append((f"{sensor}_{axis}_mm", 1e3 * p[:, k]))
+    for region, f in response.forces.items():
+        columns.append((f"force_{region}_kN", 1e-3 * f))
+    if response.head_contact_force is not None:
+        columns.append(("force_head_kN", 1e-3 * response.head_contact_force))
+    if response.head_acceleration is not None:
+        columns.append(("head_acc_g", response.head_acceleration / G0))
+    with atomic_write(path) as stream:
+        stream.write(f"# model: {response.name}\n")
+        for key, value in response.metadata.items():
+            if key not in ("model", "source"):
+                stream.write(f"# {key}: {value}\n")
+        writer = csv.writer(stream, lineterminator="\n")
+        writer.writerow([name for name, _ in columns])
+        data = np.column_stack([values for _, values in columns])
+        writer.writerows([[repr(float(v)) for v in row] for row in data])
+    return Path(path)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Metrics on arrays
+# ----------------------------------------------------------------------------------------------------------
+
+
+def path_length(positions: Any) -> float:
+    """Length of a polyline (n, d) [m]: the sum of its segment lengths (NaN components are ignored)."""
+    p = np.asarray(positions, dtype=float)
+    if p.ndim != 2 or p.shape[0] < 2:
+        raise ComparisonInputError(f"positions must have shape (n >= 2, d), got {p.shape}")
+    columns = np.all(np.isfinite(p), axis=0)
+    return float(np.sum(np.linalg.norm(np.diff(p[:, columns], axis=0), axis=1)))
+
+
+def _common_axes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.all(np.isfinite(a), axis=0) & np.all(np.isfinite(b), axis=0)
+
+
+@dataclass(frozen=True)
+class HeadImpactDistance:
+    """Head position at head impact, comparison against the reference (SAE J2868 corridor).
+
+    Attributes
+    ----------
+    distance : float
+        Distance between the two head centre positions, each at its own head impact H [m].
+    path_length : float
+        The reference head's path length from t = 0 to its head impact [m].
+    percent_of_path : float
+        ``100 * distance / path_length`` [%].
+    within_corridor : bool
+        ``percent_of_path <= 100 * corridor``.
+    axes : str
+        The position components compared (``"xz"`` when a side view lacks y).
+    """
+
+    distance: float
+    path_length: float
+    percent_of_path: float
+    within_corridor: bool
+    axes: str
+
+
+def head_impact_distance(
+    reference: ModelResponse, other: ModelResponse, corridor: float = SAE_J2868_CORRIDOR
+) -> HeadImpactDistance | None:
+    """Distance of the head positions at head impact, absolute and as % of the reference head path length.
+
+    Returns None when either response has no head impact or no head centre (HC) trajectory.
+    """
+    pa, pb = reference.head_position_at_impact(), other.head_position_at_impact()
+    if pa is None or pb is None:
+        return None
+    axes = _common_axes(pa[None, :], pb[None, :])
+    distance = float(np.linalg.norm(pa[axes] - pb[axes]))
+    hc = reference.trajectories["HC"]
+    t_h = reference.hct.h_time  # type: ignore[union-attr]
+    up_to = reference.time <= t_h
+    path = np.vstack([hc[up_to][:, axes], pa[axes][None, :]])
+    length = path_length(path)
+    percent = 100.0 * distance / length if length > 0 else math.inf
+    return HeadImpactDistance(distance, length, percent, percent <= 100.0 * corridor, _axes_name(axes))
+
+
+def _axes_name(mask: np.ndarray) -> str:
+    return "".join(axis for axis, used in zip("xyz", mask, strict=True) if used)
+
+
+def _common_grid(a: ModelResponse, b: ModelResponse, dt: float = ISO_SAMPLE_TIME) -> np.ndarray:
+    start, end = max(a.time[0], b.time[0]), min(a.time[-1], b.time[-1])
+    if end - start < 10 * dt:
+        raise ComparisonInputError(
+            f"{a.name} ({a.time[0]:.4f}-{a.time[-1]:.4f} s) and "
+            f"{b.name} ({b.time[0]:.4f}-{b.time[-1]:.4f} s) "
+            "overlap by less than 10 samples: compare responses over the same time window"
+        )
+    n = math.floor((end - start) / dt + 1e-9) + 1
+    return start + dt * np.arange(n)
+
+
+@dataclass(frozen=True)
+class TrajectoryDistance:
+    """Distance between two models' trajectories of one sensor on a common time grid [m].
+
+    Attributes
+    ----------
+    sensor : str
+        Sensor name.
+    mean, rms, max : float
+        Mean, root-mean-square and largest distance over the common time window [m].
+    at_end : float
+        Distance at the end of the common time window [m].
+    axes : str
+        The components compared.
+    """
+
+    sensor: str
+    mean: float
+    rms: float
+    max: float
+    at_end: float
+    axes: str
+
+
+def trajectory_distances(reference: ModelResponse, other: ModelResponse) -> tuple[TrajectoryDistance, ...]:
+    """Per-sensor distances between the trajectories of the sensors both responses hold."""
+    grid = _common_grid(reference, other)
+    out = []
+    for sensor in [s for s in reference.trajectories if s in other.trajectories]:
+        a = _interp_rows(reference.time, reference.trajectories[sensor], grid)
+        b = _interp_rows(other.time, other.trajectories[sensor], grid)
+        axes = _common_axes(a, b)
+        d = np.linalg.norm(a[:, axes] - b[:, axes], axis=1)
+        out.append(
+            TrajectoryDistance(
+                sensor,
+                float(d.mean()),
+                float(np.sqrt(np.mean(d**2))),
+                float(d.max()),
+                float(d[-1]),
+                _axes_name(axes),
+            )
+        )
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Iso18571Rating:
+    """ISO/TS 18571 ratings of one signal (0 = no correlation, 1 = identical).
+
+    Attributes
+    ----------
+    signal : str
+        What was rated (``"HC_x"``, ``"force_total"``).
+    overall, corridor, phase, magnitude, slope : float
+        The weighted overall rating and its four parts (weights 0.4, 0.2, 0.2, 0.2).
+    grade : str
+        ISO/TS 18571 grade: excellent (> 0.94), good (> 0.8), fair (> 0.58), poor.
+    """
+
+    signal: str
+    overall: float
+    corridor: float
+    phase: float
+    magnitude: float
+    slope: float
+
+    @property
+    def grade(self) -> str:
+        """The ISO/TS 18571 grade of the overall rating."""
+        if self.overall > 0.94:
+            return "excellent"
+        if self.overall > 0.8:
+            return "good"
+        if self.overall > 0.58:
+            return "fair"
+        return "poor"
+
+
+def iso18571_rating(time: Any, reference: Any, comparison: Any, signal: str = "signal") -> Iso18571Rating:
+    """Rate ``comparison`` against ``reference`` by ISO/TS 18571 (``objective_rating_metrics``).
+
+    Parameters
+    ----------
+    time : array (n,)
+        Common sample times [s], uniformly spaced at 0.1 ms (10 kHz, as the standard requires).
+    reference, comparison : array (n,)
+        The two signals, same units.
+    signal : str
+        Name of the rated signal (for tables).
+
+    Notes
+    -----
+    The first call in a process takes several seconds: the library's dynamic time warping is compiled by
+    numba.
+    """
+    from objective_rating_metrics.rating import ISO18571
+
+    t = np.asarray(time, dtype=float)
+    ref = _as_signal(f"reference {signal}", reference, t.size)
+    cmp = _as_signal(f"comparison {signal}", comparison, t.size)
+    if t.size < 10 or not np.allclose(np.diff(t), ISO_SAMPLE_TIME, rtol=1e-6, atol=1e-9):
+        raise ComparisonInputError(
+            f"ISO/TS 18571 needs at least 10 samples 0.1 ms apart (10 kHz); {signal} has {t.size} samples "
+            "resample onto a 0.1 ms grid first"
+        )
+    if np.ptp(ref) == 0:
+        raise ComparisonInputError(f"reference {signal} is constant; ISO/TS 18571 cannot rate a flat signal")
+    rating = ISO18571(np.column_stack([t, ref]), np.column_stack([t, cmp]), dt=ISO_SAMPLE_TIME)
+    parts = [
+        rating.corridor_rating(-1),
+        rating.phase_rating(-1),
+        rating.magnitude_rating(-1),
+        rating.slope_rating(-1),
+    ]
+    corridor, phase, magnitude, slope = (float(p) for p in parts)
+    overall = 0.4 * corridor + 0.2 * phase + 0.2 * magnitude + 0.2 * slope
+    return Iso18571Rating(signal, overall, corridor, phase, magnitude, slope)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Comparison of two responses
+# ----------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ModelComparison:
+    """Everything procedure section 5 compares between a reference and another model.
+
+    Attributes
+    ----------
+    reference, other : str
+        The two models' names.
+    hct_reference, hct_other : float | None
+        HCT of each [s].
+    hct_difference : float | None
+        ``hct_other - hct_reference`` [s].
+    head : HeadImpactDistance | None
+        Head positions at head impact.
+    distances : tuple[TrajectoryDistance, ...]
+        Per-sensor trajectory distances.
+    ratings : tuple[Iso18571Rating, ...]
+        ISO/TS 18571 ratings of the x and z trajectories and of the total contact force.
+    sensors_only_in_one : tuple[str, ...]
+        Sensors one response has and the other lacks (not compared).
+    """
+
+    reference: str
+    other: str
+    hct_reference: float | None
+    hct_other: float | None
+    hct_difference: float | None
+    head: HeadImpactDistance | None
+    distances: tuple[TrajectoryDistance, ...]
+    ratings: tuple[Iso18571Rating, ...]
+    sensors_only_in_one: tuple[str, ...] = ()
+
+    def summary(self) -> dict[str, Any]:
+        """Return a JSON-able summary in edge units (ms, mm, %)."""
+
+        def ms(value: float | None) -> float | None:
+            return None if value is None else round(1e3 * value, 3)
+
+        head = None
+        if self.head is not None:
+            head = {
+                "distance_mm": round(1e3 * self.head.distance, 2),
+                "head_path_length_mm": round(1e3 * self.head.path_length, 1),
+                "percent_of_path": round(self.head.percent_of_path, 2),
+                "within_sae_j2868_15_percent": self.head.within_corridor,
+                "axes": self.head.axes,
+            }
+        return {
+            "reference": self.reference,
+            "other": self.other,
+            "hct_reference_ms": ms(self.hct_reference),
+            "hct_other_ms": ms(self.hct_other),
+            "hct_difference_ms": ms(self.hct_difference),
+            "head_position_at_impact": head,
+            "trajectory_distances_mm": {
+                d.sensor: {
+                    "mean": round(1e3 * d.mean, 2),
+                    "rms": round(1e3 * d.rms, 2),
+                    "max": round(1e3 * d.max, 2),
+                }
+                for d in self.distances
+            },
+            "iso18571": {
+                r.signal: {
+                    "overall": round(r.overall, 3),
+                    "grade": r.grade,
+                    "corridor": round(r.corridor, 3),
+                    "phase": round(r.phase, 3),
+                    "magnitude": round(r.magnitude, 3),
+                    "slope": round(r.slope, 3),
+                }
+                for r in self.ratings
+            },
+            "sensors_only_in_one": list(self.sensors_only_in_one),
+        }
+
+    def lines(self) -> list[str]:
+        """Human-readable lines for the terminal."""
+        s = self.summary()
+        out = [f"{self.other} against {self.reference}:"]
+        out.append(
+            f"  HCT {s['hct_reference_ms']} ms (reference), {s['hct_other_ms']} ms; difference "
+            f"{s['hct_difference_ms']} ms"
+        )
+        if s["head_position_at_impact"] is not None:
+            head = s["head_position_at_impact"]
+            flag = "within" if head["within_sae_j2868_15_percent"] else "OUTSIDE"
+            out.append(
+                f"  head position at head impact: {head['distance_mm']} mm apart = "
+                f"{head['percent_of_path']} % of the head path length ({head['head_path_length_mm']} mm), "
+                f"{flag} the SAE J2868 15 % corridor"
+            )
+        for r in self.ratings:
+            out.append(f"  ISO/TS 18571 {r.signal}: {r.overall:.3f} ({r.grade})")
+        return out
+
+
+def compare_responses(
+    reference: ModelResponse,
+    other: ModelResponse,
+    *,
+    sensors: Sequence[str] | None = None,
+    rate: bool = True,
+    corridor: float = SAE_J2868_CORRIDOR,
+) -> ModelComparison:
+    """Compare ``other`` against ``reference`` (procedure section 5 and ISO/TS 18571).
+
+    Parameters
+    ----------
+    reference, other : ModelResponse
+        The two models' responses (the reference's head path sets the SAE J2868 scale).
+    sensors : sequence of str, optional
+        Sensors whose x and z trajectories are rated (default: all common sensors).
+    rate : bool
+        Compute the ISO/TS 18571 ratings (a fraction of a second per signal at 2500 samples).
+    corridor : float
+        Head-position corridor as a fraction of the head path length (SAE J2868: 0.15).
+    """
+    common = [s for s in reference.trajectories if s in other.trajectories]
+    only = sorted(set(reference.trajectories) ^ set(other.trajectories))
+    hct_a = reference.hct.hct if reference.hct else None
+    hct_b = other.hct.hct if other.hct else None
+    difference = None if hct_a is None or hct_b is None else hct_b - hct_a
+    distances = trajectory_distances(reference, other)
+    ratings: list[Iso18571Rating] = []
+    if rate:
+        grid = _common_grid(reference, other)
+        for sensor in sensors if sensors is not None else common:
+            if sensor not in common:
+                raise ComparisonInputError(
+                    f"sensor {sensor!r} is not in both responses; common ones: {common}"
+                )
+            a = _interp_rows(reference.time, reference.trajectories[sensor], grid)
+            b = _interp_rows(other.time, other.trajectories[sensor], grid)
+            for axis, k in (("x", 0), ("z", 2)):
+                if np.ptp(a[:, k]) > 0:
+                    ratings.append(iso18571_rating(grid, a[:, k], b[:, k], f"{sensor}_{axis}"))
+        if "total" in reference.forces and "total" in other.forces:
+            fa = np.interp(grid, reference.time, reference.forces["total"])
+            fb = np.interp(grid, other.time, other.forces["total"])
+            if np.ptp(fa) > 0:
+                ratings.append(iso18571_rating(grid, fa, fb, "force_total"))
+    return ModelComparison(
+        reference.name,
+        other.name,
+        hct_a,
+        hct_b,
+        difference,
+        head_impact_distance(reference, other, corridor),
+        distances,
+        tuple(ratings),
+        tuple(only),
+    )
+
+
+def plot_overlays(
+    reference: ModelResponse, other: ModelResponse, path: str | Path, outline: Any | None = None
+) -> Path:
+    """Write a PNG of both models: trajectories (stationary-vehicle view), contact forces, head acceleration.
+
+    Parameters
+    ----------
+    reference, other : ModelResponse
+        The two responses (reference solid, other dashed).
+    path : path
+        The PNG to write (atomically).
+    outline : array (m, 2), optional
+        The vehicle midsection outline (x, z) [m] to draw under the trajectories.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from pedcert.atomic import atomic_path
+
+    fig, (ax_traj, ax_force, ax_acc) = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
+    if outline is not None:
+        o = np.asarray(outline, dtype=float)
+        ax_traj.plot(1e3 * o[:, 0], 1e3 * o[:, 1], color="0.5", lw=1.5, label="vehicle")
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for response, style in ((reference, "-"), (other, "--")):
+        for k, (sensor, p) in enumerate(response.trajectories.items()):
+            ax_traj.plot(
+                1e3 * p[:, 0],
+                1e3 * p[:, 2],
+                style,
+                color=colours[k % len(colours)],
+                lw=1,
+                label=sensor if response is reference else None,
+            )
+        head = response.head_position_at_impact()
+        if head is not None:
+            ax_traj.plot(
+                1e3 * head[0],
+                1e3 * head[2],
+                "o" if response is reference else "s",
+                mfc="none",
+                color="k",
+                label=f"head impact, {response.name}",
+            )
+        t_ms = 1e3 * response.time
+        for key, colour in (("total", "k"), ("bumper", "C0")):
+            if key in response.forces:
+                ax_force.plot(
+                    t_ms, 1e-3 * response.forces[key], style, color=colour, label=f"{key}, {response.name}"
+                )
+        if response.head_contact_force is not None:
+            ax_force.plot(
+                t_ms, 1e-3 * response.head_contact_force, style, color="C3", label=f"head, {response.name}"
+            )
+        if response.head_acceleration is not None:
+            ax_acc.plot(t_ms, response.head_acceleration / G0, style, color="C3", label=response.name)
+        if response.hct is not None and response.hct.h_time is not None:
+            ax_acc.axvline(1e3 * response.hct.h_time, ls=style, color="0.4", lw=0.8)
+    ax_traj.set(xlabel="x, stationary-vehicle view [mm]", ylabel="z [mm]", title="sensor trajectories")
+    ax_traj.set_aspect("equal", adjustable="datalim")
+    ax_traj.legend(fontsize=7, ncols=2)
+    ax_force.set(xlabel="time [ms]", ylabel="contact force [kN]", title="contact forces")
+    ax_force.legend(fontsize=7)
+    ax_acc.set(
+        xlabel="time [ms]", ylabel="resultant head acceleration [g]", title="head acceleration (H marked)"
+    )
+    ax_acc.legend(fontsize=7)
+    fig.suptitle(f"{other.name} (dashed) against {reference.name} (solid)")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return Path(path)
