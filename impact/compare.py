@@ -167,6 +167,7 @@ def hct_from_time_histories(
     force_floor: float | None = None,
     rise_level: float = 0.1,
     slope_fraction: float = 0.01,
+    h_definition: str = "auto",
 ) -> HctEstimate:
     """Apply the procedure's HCT definition (section 5) to sampled time histories.
 
@@ -190,6 +191,9 @@ def hct_from_time_histories(
     slope_fraction : float
         The foot of the rise is where the signal rises by less than this fraction of its steepest per-sample
         increase (a slow baseline drift is not part of the head impact).
+    h_definition : str
+        ``"auto"`` (the procedure: acceleration unless not clear), ``"head_acceleration"`` or
+        ``"head_contact_force"`` (force one definition, e.g. to match another code's post-processing).
 
     Returns
     -------
@@ -212,6 +216,10 @@ def hct_from_time_histories(
         raise ComparisonInputError(
             f"time is not strictly increasing at sample {bad} ({t[bad - 1]} then {t[bad]} s): "
             "sort the samples"
+        )
+    if h_definition not in ("auto", "head_acceleration", "head_contact_force"):
+        raise ComparisonInputError(
+            f"h_definition {h_definition!r} is not one of 'auto', 'head_acceleration', 'head_contact_force'"
         )
     n = t.size
     bumper = _as_signal("bumper_force", bumper_force, n)
@@ -260,13 +268,22 @@ def hct_from_time_histories(
     elif head_force is not None:
         note = "no head acceleration given: H from the head contact force"
 
-    if h_acc is not None:
+    h_time: float | None
+    source: str | None
+    if h_definition == "head_contact_force":
+        h_time, source = h_force, "head_contact_force" if h_force is not None else None
+        note = "H from the head contact force as requested"
+    elif h_definition == "head_acceleration":
+        h_time, source = h_acc, "head_acceleration" if h_acc is not None else None
+        note = note if h_acc is None else ""
+    elif h_acc is not None:
         h_time, source = h_acc, "head_acceleration"
     elif h_force is not None:
         h_time, source = h_force, "head_contact_force"
     else:
         h_time, source = None, None
-        note = "no head impact in the signals (the head signals never rise after C)"
+    if h_time is None:
+        note = f"no head impact in the signals (the head signals never rise after C). {note}".strip()
     hct = None if h_time is None else h_time - c_time
     return HctEstimate(c_time, h_time, hct, source, h_acc, h_force, note)
 

@@ -79,6 +79,18 @@ def test_hct_accepts_acceleration_components():
     np.testing.assert_allclose(estimate.h_time, 0.1392, atol=DT)
 
 
+def test_h_definition_can_be_forced():
+    t, bumper, acc, head_force = synthetic_histories()
+    by_force = hct_from_time_histories(t, bumper, acc, head_force, h_definition="head_contact_force")
+    assert by_force.h_source == "head_contact_force"
+    np.testing.assert_allclose(by_force.h_time, 0.1394, atol=DT)
+    np.testing.assert_allclose(by_force.h_from_acceleration, 0.1392, atol=DT, err_msg="still reported")
+    by_acc = hct_from_time_histories(t, bumper, acc, head_force, h_definition="head_acceleration")
+    assert by_acc.h_source == "head_acceleration"
+    with pytest.raises(ComparisonInputError, match="h_definition"):
+        hct_from_time_histories(t, bumper, acc, h_definition="peak")
+
+
 def test_acceleration_peak_without_head_contact_falls_back_to_contact_force():
     t, bumper, _, head_force = synthetic_histories()
     acc = 30.0 + pulse(t, 0.05, 0.005, 2000.0)  # a violent whip at 55 ms, long before the head touches
