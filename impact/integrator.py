@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
+from threadpoolctl import threadpool_limits
 
 from pedcert.impact.errors import ImpactInputError, SimulationUnstableError
 from pedcert.impact.joint_resistance import BoundJointResistance
@@ -72,6 +73,8 @@ class IntegratorSettings:
         Fraction of a penetration removed per step [-].
     max_probe_speed : float
         Speed bound [m/s] used for the speculative contact margin ``max_probe_speed dt + 1 mm``.
+    max_depenetration_speed : float
+        Largest normal speed [m/s] at which a penetration is pushed out.
     pgs_sweeps : int
         Largest number of PGS sweeps per step.
     contacts : bool
@@ -86,6 +89,7 @@ class IntegratorSettings:
     gravity: bool = True
     baumgarte: float = 0.2
     max_probe_speed: float = 25.0
+    max_depenetration_speed: float = 0.5
     pgs_sweeps: int = 60
     contacts: bool = True
     energy_blowup: float = 0.5
@@ -166,7 +170,7 @@ def integrate(
     foam: Mapping[str, Any],
     layer_force: Any = None,
     impactor_type: Any = None,
-    stop_when: Any = None,
+    stop_after_head_contact: float | None = None,
 ) -> RawRun:
     """Integrate from ``(q0, v0)`` to ``t_end`` [s] and return the per-step records.
 
@@ -188,8 +192,8 @@ def integrate(
         Region -> ``FoamParameters`` of the foam regions.
     layer_force, impactor_type
         ``pedcert.corridors.layer_force`` and ``Impactor`` (passed in, so this module has no hard import).
-    stop_when
-        Optional callable ``(step, time) -> bool`` to stop early (after the step).
+    stop_after_head_contact
+        Stop this long [s] after the first head-vehicle contact (None: run to ``t_end``).
     """
     model, data = system.model, system.data
     dt = settings.dt
@@ -245,8 +249,11 @@ def integrate(
     works = np.zeros(4)  # foam, contact normal, friction, damping
     e0 = None
     ke0 = None
+    head_time = None
     margin = settings.max_probe_speed * dt + 1e-3
     e_y = np.array([0.0, 1.0, 0.0])
+    # Small dense linear algebra: BLAS threads only add overhead (and contend on shared machines).
+    limiter = threadpool_limits(limits=1, user_api="blas")
     try:
         for k in range(n_steps):
             t = k * dt
@@ -285,7 +292,10 @@ def integrate(
                     time=t,
                     where="energy balance",
                 )
-            if k == n_steps - 1 or (stop_when is not None and stop_when(k, t)):
+            if head_time is None and k > 0 and (rec_head[k - 1] != 0).any():
+                head_time = t
+            late = stop_after_head_contact is not None and head_time is not None
+            if k == n_steps - 1 or (late and t >= head_time + stop_after_head_contact):
                 n_steps = k + 1
                 break
 
@@ -332,7 +342,7 @@ def integrate(
                     rows = np.array([jc[2], jc[0], jc[1]])
                     g = float(gap_ground[i])
                     contacts_rows.append(rows)
-                    targets.append(-g / dt if g >= 0 else -settings.baumgarte * g / dt)
+                    targets.append(_target(g, dt, settings))
                     mus.append(settings.ground_friction)
                     rigid.append(True)
                     bounds.append(0.0)
@@ -397,9 +407,7 @@ def integrate(
                             stop_gap = float(region_offset[region]) - depth
                             if stop_gap < margin:
                                 contacts_rows.append(rows)
-                                targets.append(
-                                    -stop_gap / dt if stop_gap >= 0 else -settings.baumgarte * stop_gap / dt
-                                )
+                                targets.append(_target(stop_gap, dt, settings))
                                 mus.append(settings.friction)
                                 rigid.append(True)
                                 bounds.append(0.0)
@@ -407,13 +415,13 @@ def integrate(
                                 info.append((1, region, normal, i))
                         else:
                             contacts_rows.append(rows)
-                            targets.append(-gap / dt if gap >= 0 else -settings.baumgarte * gap / dt)
+                            targets.append(_target(gap, dt, settings))
                             mus.append(settings.friction)
                             rigid.append(True)
                             bounds.append(0.0)
                             keys.append((i, 1))
                             info.append((1, region, normal, i))
-                        if is_head and gap <= 0 and head_touch is None:
+                        if is_head and head_touch is None:
                             head_touch = (dist.closest[j], rows, i)
             # --- implicit solve
             m_tilde = mass.copy()
@@ -472,6 +480,7 @@ def integrate(
             v = v_new
     finally:
         model.gravity.linear = gravity_backup
+        limiter.restore_original_limits()
     sl = slice(0, n_steps)
     return RawRun(
         time=np.arange(n_steps) * dt,
@@ -487,6 +496,17 @@ def integrate(
         energy=rec_energy[sl],
         q=rec_q[sl],
     )
+
+
+def _target(gap: float, dt: float, settings: IntegratorSettings) -> float:
+    """Lower bound of the normal velocity after the step [m/s] for a rigid contact with ``gap`` [m].
+
+    Open (gap >= 0): the contact may close exactly within the step (speculative contact). Penetrated: the
+    penetration is removed at ``baumgarte gap / dt``, capped at ``max_depenetration_speed``.
+    """
+    if gap >= 0:
+        return -gap / dt
+    return min(-settings.baumgarte * gap / dt, settings.max_depenetration_speed)
 
 
 def _joint_of_v(model: pin.Model, index: int) -> str:

@@ -58,7 +58,7 @@ def solve_pgs(
     problem: ContactProblem,
     warm_start: np.ndarray | None = None,
     max_sweeps: int = 60,
-    tolerance: float = 1e-7,
+    tolerance: float = 1e-6,
 ) -> tuple[np.ndarray, int]:
     """Solve the contact problem by projected Gauss-Seidel.
 
@@ -80,45 +80,62 @@ def solve_pgs(
     sweeps : int
         Sweeps done.
     """
-    g = problem.delassus
+    g = np.ascontiguousarray(problem.delassus)
     m = len(problem.mu)
     lam = np.zeros(3 * m) if warm_start is None else np.array(warm_start, dtype=float)
     u = problem.free_velocity + g @ lam
-    diag_n = np.maximum(np.diag(g)[0::3], 1e-12)
-    tangent_inverse = []
+    cols = [g[:, r].copy() for r in range(3 * m)]
+    pairs = [np.ascontiguousarray(g[:, 3 * i + 1 : 3 * i + 3]) for i in range(m)]
+    diag_n = [max(float(g[3 * i, 3 * i]), 1e-12) for i in range(m)]
+    inv_t = []
     for i in range(m):
-        block = g[3 * i + 1 : 3 * i + 3, 3 * i + 1 : 3 * i + 3]
-        tangent_inverse.append(np.linalg.inv(block + 1e-12 * np.eye(2)))
-    target = problem.target
-    mu = problem.mu
-    rigid = problem.rigid
-    bound = problem.bound
+        a, b = float(g[3 * i + 1, 3 * i + 1]) + 1e-12, float(g[3 * i + 1, 3 * i + 2])
+        c, d = float(g[3 * i + 2, 3 * i + 1]), float(g[3 * i + 2, 3 * i + 2]) + 1e-12
+        det = a * d - b * c
+        inv_t.append((d / det, -b / det, -c / det, a / det))
+    target = problem.target.tolist()
+    mu = problem.mu.tolist()
+    rigid = problem.rigid.tolist()
+    bound = problem.bound.tolist()
+    lam_list = lam.tolist()
     sweeps = 0
     for sweeps in range(1, max_sweeps + 1):  # noqa: B007 (the count is returned)
         change = 0.0
         for i in range(m):
             r = 3 * i
             if rigid[i]:
-                old_n = lam[r]
-                new_n = max(0.0, old_n - (u[r] - target[i]) / diag_n[i])
+                old_n = lam_list[r]
+                new_n = old_n - (float(u[r]) - target[i]) / diag_n[i]
+                if new_n < 0.0:
+                    new_n = 0.0
                 if new_n != old_n:
                     delta = new_n - old_n
-                    lam[r] = new_n
-                    u += g[:, r] * delta
-                    change = max(change, abs(delta))
+                    lam_list[r] = new_n
+                    u += cols[r] * delta
+                    if abs(delta) > change:
+                        change = abs(delta)
                 limit = mu[i] * new_n
             else:
                 limit = bound[i]
-            old_t = lam[r + 1 : r + 3].copy()
-            new_t = old_t - tangent_inverse[i] @ u[r + 1 : r + 3]
-            norm = float(np.hypot(new_t[0], new_t[1]))
+            t1, t2 = lam_list[r + 1], lam_list[r + 2]
+            if limit <= 0.0 and t1 == 0.0 and t2 == 0.0:
+                continue
+            u1, u2 = float(u[r + 1]), float(u[r + 2])
+            a, b, c, d = inv_t[i]
+            n1 = t1 - (a * u1 + b * u2)
+            n2 = t2 - (c * u1 + d * u2)
+            norm = (n1 * n1 + n2 * n2) ** 0.5
             if norm > limit:
-                new_t *= limit / norm if norm > 0 else 0.0
-            delta_t = new_t - old_t
-            if delta_t[0] != 0.0 or delta_t[1] != 0.0:
-                lam[r + 1 : r + 3] = new_t
-                u += g[:, r + 1 : r + 3] @ delta_t
-                change = max(change, float(np.max(np.abs(delta_t))))
+                scale = limit / norm if norm > 0.0 else 0.0
+                n1 *= scale
+                n2 *= scale
+            d1, d2 = n1 - t1, n2 - t2
+            if d1 != 0.0 or d2 != 0.0:
+                lam_list[r + 1], lam_list[r + 2] = n1, n2
+                u += pairs[i] @ np.array((d1, d2))
+                delta = max(abs(d1), abs(d2))
+                if delta > change:
+                    change = delta
         if change < tolerance:
             break
-    return lam, sweeps
+    return np.array(lam_list), sweeps

@@ -8,8 +8,8 @@ sphere with either is a point-to-curve (or point-to-plane) distance minus the ra
 - capsule of axis length ``L`` and radius ``r``: ``n = max(2, ceil(L / (1.5 r)) + 1)`` probes of radius ``r``
   evenly spaced on the axis from one end-sphere centre to the other (the capsule is their swept hull; the
   surface between two probes deviates from the capsule by less than 0.3 r for the spacing used);
-- box of half-extents ``h``: spheres of radius ``min(h)`` at the corners of the box shrunk by ``min(h)``
-  (2 to 8
+- box of half-extents ``h``: spheres of radius ``min(h)`` at the corners of the box shrunk by ``min(h)``;
+  a shrunk extent below ``min(h) / 2`` collapses to 0, so probes closer than their radius merge (1 to 8
   distinct probes; their bottoms touch the box faces, so a foot box stands on the ground at its sole).
 
 Each probe carries the lateral length ``width`` [m] of the cylinder that stands for it in the GV layer model
@@ -94,6 +94,7 @@ def _capsule_probes(length: float, radius: float) -> tuple[np.ndarray, np.ndarra
 def _box_probes(half_extents: np.ndarray) -> tuple[np.ndarray, float]:
     r = float(np.min(half_extents))
     inner = np.maximum(np.asarray(half_extents, dtype=float) - r, 0.0)
+    inner[inner < 0.5 * r] = 0.0  # collapse near-duplicate probes (closer than the radius)
     corners = {
         tuple(np.round(np.array([sx, sy, sz]) * inner, 12))
         for sx in (-1, 1)

@@ -1,0 +1,329 @@
+"""The result of one impact simulation, and its run folder.
+
+Run folder schema (every file written atomically; units in the column names):
+
+- ``summary.json``: the run's figures in edge units (:meth:`ImpactResult.summary`), plus ``"schema"``.
+- ``trajectories.csv``: ``time_ms``, then ``<SENSOR>_x_mm``, ``<SENSOR>_y_mm``, ``<SENSOR>_z_mm`` for HC, C1,
+  C7, T12, AC, KR, KL, MR, ML in the stationary-vehicle view (the vehicle's x-displacement subtracted), global
+  frame fixed at t = 0 (x driving direction, z up), every 0.1 ms; ``vehicle_x_mm`` (vehicle displacement)
+  and ``vehicle_speed_kmh``.
+- ``contact_forces.csv``: ``time_ms``, ``force_<region>_kN`` (resultant contact force of each vehicle region
+  on the pedestrian), ``force_total_kN`` (resultant of their sum), ``force_head_kN`` (head-vehicle),
+  ``force_ground_kN``, ``head_acc_g`` (resultant head acceleration, unfiltered).
+- ``energy.csv``: ``time_ms`` and the energy account in J (:data:`~pedcert.impact.integrator.ENERGY_TERMS`).
+- ``vehicle_outline.csv``: ``x_mm``, ``z_mm`` of the midsection at t = 0 in the global frame.
+- ``run.npz``: every array at full precision (SI), read back by :func:`load_run`.
+- ``isomme/`` (when written): the ISO-MME data set (:mod:`pedcert.impact.isomme`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pedcert.atomic import atomic_path, write_text
+from pedcert.impact.errors import ImpactInputError
+
+__all__ = ["RUN_SCHEMA", "ImpactResult", "load_run"]
+
+#: Version of the run-folder schema.
+RUN_SCHEMA = "pedcert.impact.run/1"
+_G = 9.80665
+
+_ARRAYS = (
+    "time",
+    "trajectories",
+    "vehicle_displacement",
+    "vehicle_speed",
+    "region_force",
+    "total_force",
+    "head_force",
+    "ground_force",
+    "head_acceleration",
+    "energy",
+    "outline",
+)
+
+
+def _readonly(value: Any) -> np.ndarray:
+    array = np.array(value, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class ImpactResult:
+    """One impact run (SI units; arrays read-only, sampled every ``output_dt``).
+
+    Attributes
+    ----------
+    vehicle : str
+        Vehicle category.
+    posture : str
+        Posture label (e.g. "THUMS:3").
+    speed : float
+        Initial vehicle speed [m/s].
+    friction, ground_friction : float
+        Coulomb coefficients pedestrian-vehicle and pedestrian-ground [-].
+    dt : float
+        Integrator time step [s].
+    t_end : float
+        Simulated time [s].
+    time : np.ndarray
+        (N,) output times [s].
+    sensors : tuple[str, ...]
+        Sensor names (procedure section 2).
+    trajectories : np.ndarray
+        (N, S, 3) sensor positions [m], stationary-vehicle view, global frame fixed at t = 0.
+    vehicle_displacement : np.ndarray
+        (N,) vehicle x-displacement since t = 0 [m].
+    vehicle_speed : np.ndarray
+        (N,) vehicle speed [m/s].
+    regions : tuple[str, ...]
+        Vehicle regions.
+    region_force : np.ndarray
+        (N, R) resultant contact force of each region on the pedestrian [N].
+    total_force : np.ndarray
+        (N,) resultant of the sum of the region forces [N].
+    head_force : np.ndarray
+        (N,) resultant head-vehicle contact force [N].
+    ground_force : np.ndarray
+        (N,) resultant ground reaction [N].
+    head_acceleration : np.ndarray
+        (N,) resultant head (HC) acceleration [m/s^2], unfiltered.
+    energy : np.ndarray
+        (N, len(energy_terms)) energy account [J] (cumulative works, balance error).
+    energy_terms : tuple[str, ...]
+        Column names of ``energy``.
+    outline : np.ndarray
+        (M, 2) vehicle midsection (x, z) at t = 0, global frame [m].
+    c_time : float | None
+        C: first increase of the bumper contact force [s].
+    h_time : float | None
+        H: first non-zero head-vehicle contact force [s].
+    h_time_acceleration : float | None
+        H from the resultant head acceleration [s].
+    hct : float | None
+        Head contact time H - C [s]; None when the head never hits.
+    head_impact_point : tuple[float, float] | None
+        Head contact point (x, z) on the vehicle at H, global frame at t = 0 [m].
+    head_wad : float | None
+        Wrap-around distance of the head impact point [m].
+    head_impact_speed : float | None
+        Resultant head (HC) speed relative to the vehicle at H [m/s].
+    head_impact_normal_speed : float | None
+        Its component along the surface normal, towards the vehicle [m/s].
+    initial_kinetic_energy : float
+        Of the whole system at t = 0 [J].
+    pedestrian_relative_energy : float
+        1/2 m_pedestrian v0^2, the pedestrian's kinetic energy relative to the vehicle at t = 0 [J].
+    first_contact : str
+        Primitive and region touched first, e.g. "thigh_R/bumper".
+    wall_time : float
+        Wall time of the integration [s].
+    steps : int
+        Integrator steps.
+    warnings : tuple[str, ...]
+        Warnings of the run (e.g. no head impact).
+    """
+
+    vehicle: str
+    posture: str
+    speed: float
+    friction: float
+    ground_friction: float
+    dt: float
+    t_end: float
+    time: np.ndarray
+    sensors: tuple[str, ...]
+    trajectories: np.ndarray
+    vehicle_displacement: np.ndarray
+    vehicle_speed: np.ndarray
+    regions: tuple[str, ...]
+    region_force: np.ndarray
+    total_force: np.ndarray
+    head_force: np.ndarray
+    ground_force: np.ndarray
+    head_acceleration: np.ndarray
+    energy: np.ndarray
+    energy_terms: tuple[str, ...]
+    outline: np.ndarray
+    c_time: float | None
+    h_time: float | None
+    h_time_acceleration: float | None
+    hct: float | None
+    head_impact_point: tuple[float, float] | None
+    head_wad: float | None
+    head_impact_speed: float | None
+    head_impact_normal_speed: float | None
+    initial_kinetic_energy: float
+    pedestrian_relative_energy: float
+    first_contact: str = ""
+    wall_time: float = 0.0
+    steps: int = 0
+    warnings: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        for name in _ARRAYS:
+            object.__setattr__(self, name, _readonly(getattr(self, name)))
+        object.__setattr__(self, "sensors", tuple(self.sensors))
+        object.__setattr__(self, "regions", tuple(self.regions))
+        object.__setattr__(self, "energy_terms", tuple(self.energy_terms))
+        object.__setattr__(self, "warnings", tuple(self.warnings))
+        if self.head_impact_point is not None:
+            object.__setattr__(self, "head_impact_point", tuple(float(v) for v in self.head_impact_point))
+
+    # ------------------------------------------------------------------ derived figures
+    @property
+    def head_impact(self) -> bool:
+        """True when the head hit the vehicle before the end time."""
+        return self.hct is not None
+
+    @property
+    def energy_balance_error(self) -> float:
+        """Largest absolute energy balance error over the run [J]."""
+        return float(np.max(np.abs(self.energy[:, self.energy_terms.index("balance_error")])))
+
+    @property
+    def energy_error_fraction(self) -> float:
+        """Return :attr:`energy_balance_error` over the pedestrian's kinetic energy relative to the vehicle."""
+        return self.energy_balance_error / self.pedestrian_relative_energy
+
+    def sensor(self, name: str) -> np.ndarray:
+        """Trajectory of one sensor [m], shape (N, 3), stationary-vehicle view."""
+        if name not in self.sensors:
+            raise ImpactInputError(f"unknown sensor {name!r}; the run has {', '.join(self.sensors)}")
+        return self.trajectories[:, self.sensors.index(name)]
+
+    def force(self, region: str) -> np.ndarray:
+        """Resultant contact force of one vehicle region on the pedestrian [N], shape (N,)."""
+        if region not in self.regions:
+            raise ImpactInputError(f"unknown region {region!r}; the run has {', '.join(self.regions)}")
+        return self.region_force[:, self.regions.index(region)]
+
+    def summary(self) -> dict[str, Any]:
+        """Return the run's figures, JSON-able, in edge units (ms, mm, km/h, kN, J)."""
+
+        def ms(value: float | None) -> float | None:
+            return None if value is None else round(value * 1e3, 4)
+
+        def mm(value: float | None) -> float | None:
+            return None if value is None else round(value * 1e3, 2)
+
+        return {
+            "schema": RUN_SCHEMA,
+            "vehicle": self.vehicle,
+            "posture": self.posture,
+            "speed_kmh": round(self.speed * 3.6, 6),
+            "friction": self.friction,
+            "ground_friction": self.ground_friction,
+            "dt_ms": self.dt * 1e3,
+            "t_end_ms": round(self.t_end * 1e3, 6),
+            "output_dt_ms": round(float(self.time[1] - self.time[0]) * 1e3, 6)
+            if len(self.time) > 1
+            else None,
+            "head_impact": self.head_impact,
+            "hct_ms": ms(self.hct),
+            "c_ms": ms(self.c_time),
+            "h_force_ms": ms(self.h_time),
+            "h_acceleration_ms": ms(self.h_time_acceleration),
+            "head_impact_point_mm": None
+            if self.head_impact_point is None
+            else [mm(self.head_impact_point[0]), mm(self.head_impact_point[1])],
+            "head_wad_mm": mm(self.head_wad),
+            "head_impact_speed_kmh": None
+            if self.head_impact_speed is None
+            else round(self.head_impact_speed * 3.6, 3),
+            "head_impact_normal_speed_kmh": None
+            if self.head_impact_normal_speed is None
+            else round(self.head_impact_normal_speed * 3.6, 3),
+            "vehicle_speed_end_kmh": round(float(self.vehicle_speed[-1]) * 3.6, 4),
+            "peak_force_kN": {r: round(float(np.max(self.force(r))) * 1e-3, 4) for r in self.regions},
+            "peak_head_acceleration_g": round(float(np.max(self.head_acceleration)) / _G, 2),
+            "initial_kinetic_energy_J": round(self.initial_kinetic_energy, 3),
+            "pedestrian_relative_energy_J": round(self.pedestrian_relative_energy, 3),
+            "energy_balance_error_J": round(self.energy_balance_error, 4),
+            "energy_error_percent": round(100 * self.energy_error_fraction, 4),
+            "first_contact": self.first_contact,
+            "wall_time_s": round(self.wall_time, 3),
+            "steps": self.steps,
+            "warnings": list(self.warnings),
+        }
+
+    # ------------------------------------------------------------------ files
+    def save(self, folder: str | os.PathLike[str]) -> Path:
+        """Write the run folder (schema in the module docstring) and return its path."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        meta = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _ARRAYS}
+        meta["head_impact_point"] = None if self.head_impact_point is None else list(self.head_impact_point)
+        for key in ("sensors", "regions", "energy_terms", "warnings"):
+            meta[key] = list(meta[key])
+        summary = self.summary()
+        summary["fields"] = meta
+        write_text(folder / "summary.json", json.dumps(summary, indent=2) + "\n")
+        with atomic_path(folder / "run.npz") as tmp, open(tmp, "wb") as stream:
+            np.savez_compressed(stream, **{name: getattr(self, name) for name in _ARRAYS})
+        t_ms = self.time * 1e3
+        columns: dict[str, np.ndarray] = {"time_ms": t_ms}
+        for s, name in enumerate(self.sensors):
+            for a, axis in enumerate("xyz"):
+                columns[f"{name}_{axis}_mm"] = self.trajectories[:, s, a] * 1e3
+        columns["vehicle_x_mm"] = self.vehicle_displacement * 1e3
+        columns["vehicle_speed_kmh"] = self.vehicle_speed * 3.6
+        _write_csv(folder / "trajectories.csv", columns)
+        forces: dict[str, np.ndarray] = {"time_ms": t_ms}
+        for r, region in enumerate(self.regions):
+            forces[f"force_{region}_kN"] = self.region_force[:, r] * 1e-3
+        forces["force_total_kN"] = self.total_force * 1e-3
+        forces["force_head_kN"] = self.head_force * 1e-3
+        forces["force_ground_kN"] = self.ground_force * 1e-3
+        forces["head_acc_g"] = self.head_acceleration / _G
+        _write_csv(folder / "contact_forces.csv", forces)
+        energy = {"time_ms": t_ms} | {f"{n}_J": self.energy[:, i] for i, n in enumerate(self.energy_terms)}
+        _write_csv(folder / "energy.csv", energy)
+        _write_csv(
+            folder / "vehicle_outline.csv",
+            {"x_mm": self.outline[:, 0] * 1e3, "z_mm": self.outline[:, 1] * 1e3},
+        )
+        return folder
+
+
+def _write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> None:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(list(columns))
+    data = np.column_stack([np.asarray(c, dtype=float) for c in columns.values()])
+    writer.writerows([[f"{v:.6g}" for v in row] for row in data])
+    write_text(path, buffer.getvalue())
+
+
+def load_run(folder: str | os.PathLike[str]) -> ImpactResult:
+    """Read a run folder written by :meth:`ImpactResult.save`."""
+    folder = Path(folder)
+    summary_path, arrays_path = folder / "summary.json", folder / "run.npz"
+    for path in (summary_path, arrays_path):
+        if not path.is_file():
+            raise ImpactInputError(f"{folder} is not a pedcert impact run folder: {path.name} is missing")
+    try:
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as error:
+        raise ImpactInputError(f"{summary_path} is not valid JSON: {error}") from None
+    if summary.get("schema") != RUN_SCHEMA or "fields" not in summary:
+        raise ImpactInputError(
+            f"{summary_path} has schema {summary.get('schema')!r}; expected {RUN_SCHEMA!r}"
+        )
+    meta = dict(summary["fields"])
+    with np.load(arrays_path) as arrays:
+        data = {name: arrays[name] for name in _ARRAYS}
+    if meta.get("head_impact_point") is not None:
+        meta["head_impact_point"] = tuple(meta["head_impact_point"])
+    return ImpactResult(**meta, **data)

@@ -1,0 +1,299 @@
+"""``simulate``: strike the positioned pedestrian with a generic vehicle and return an :class:`ImpactResult`.
+
+Boundary conditions (procedure section 4): pedestrian at rest, struck on its right side, head centre of
+gravity on the vehicle centreline, bumper just touching at t = 0; vehicle not braking; friction 0.3 against
+the vehicle and the ground; gravity on. Output every 0.1 ms (the integrator's records are interpolated
+linearly onto that grid when ``dt`` is larger), unfiltered.
+
+Calibration (procedure section 6, the only calibration data: FC, THUMS posture 3, HCT 173.3 / 139.0 / 115.0
+ms at 30 / 40 / 50 km/h). Only free model parameters are calibrated; they are collected in
+:data:`CALIBRATION` with the value used and how it was found. Everything else (geometry, masses, foam laws,
+friction) follows from the reference files and physics.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+import warnings
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from pedcert.impact.errors import ImpactInputError
+from pedcert.impact.hct import head_contact_times
+from pedcert.impact.integrator import ENERGY_TERMS, IntegratorSettings, RawRun, integrate
+from pedcert.impact.joint_resistance import JointResistance
+from pedcert.impact.placement import place_pedestrian
+from pedcert.impact.result import ImpactResult
+from pedcert.impact.system import ImpactSystem
+from pedcert.impact.vehicle import GenericVehicle
+
+__all__ = [
+    "CALIBRATION",
+    "DEFAULT_DT",
+    "OUTPUT_DT",
+    "HeadImpactWarning",
+    "default_joint_resistance",
+    "simulate",
+]
+
+#: Default integrator time step [s].
+DEFAULT_DT = 2.0e-4
+#: Output sampling interval [s] (procedure section 4: every 0.1 ms).
+OUTPUT_DT = 1.0e-4
+
+#: The calibrated free parameters: value and provenance.
+CALIBRATION: Mapping[str, Mapping[str, Any]] = MappingProxyType(
+    {
+        "joint_stiffness_scale": {
+            "value": 1.0,
+            "unit": "-",
+            "what": "factor on DEFAULT_STIFFNESS of pedcert.impact.joint_resistance",
+            "how": "HCT of FC, THUMS posture 3, 30/40/50 km/h against procedure section 6",
+        },
+        "joint_damping_scale": {
+            "value": 1.0,
+            "unit": "-",
+            "what": "factor on DEFAULT_DAMPING of pedcert.impact.joint_resistance",
+            "how": "HCT of FC, THUMS posture 3, 30/40/50 km/h against procedure section 6",
+        },
+    }
+)
+
+
+class HeadImpactWarning(UserWarning):
+    """The head did not touch the vehicle before the end time."""
+
+
+def default_joint_resistance() -> JointResistance:
+    """Passive joint resistance with the calibrated factors of :data:`CALIBRATION`."""
+    return JointResistance(
+        stiffness_scale=float(CALIBRATION["joint_stiffness_scale"]["value"]),
+        damping_scale=float(CALIBRATION["joint_damping_scale"]["value"]),
+    )
+
+
+def _resample(time_raw: np.ndarray, values: np.ndarray, time_out: np.ndarray) -> np.ndarray:
+    flat = values.reshape(len(time_raw), -1)
+    out = np.empty((len(time_out), flat.shape[1]))
+    for j in range(flat.shape[1]):
+        out[:, j] = np.interp(time_out, time_raw, flat[:, j])
+    return out.reshape((len(time_out), *values.shape[1:]))
+
+
+def _posture_label(posture: Any) -> str:
+    targets = getattr(posture, "targets", None)
+    model = getattr(targets, "model", None)
+    number = getattr(targets, "posture_id", None)
+    return f"{model}:{number}" if model is not None and number is not None else "user"
+
+
+def simulate(
+    vehicle: GenericVehicle,
+    posture: Any,
+    speed: float,
+    *,
+    friction: float = 0.3,
+    ground_friction: float = 0.3,
+    t_end: float = 0.25,
+    dt: float | None = None,
+    joint_resistance: JointResistance | None = None,
+    gravity: bool = True,
+    stop_after_head_impact: float | None = None,
+    posture_label: str | None = None,
+) -> ImpactResult:
+    """Simulate the vehicle striking the pedestrian and return the run's result.
+
+    Parameters
+    ----------
+    vehicle
+        The generic vehicle (:meth:`GenericVehicle.load`), with published or fitted foam.
+    posture
+        A ``pedcert.posture.PostureResult`` (its ``.pedestrian`` and ``.q``, posture frame).
+    speed
+        Initial vehicle speed [m/s] (30 km/h = 8.333 m/s).
+    friction, ground_friction
+        Coulomb coefficients pedestrian-vehicle and pedestrian-ground [-].
+    t_end
+        Simulated time [s].
+    dt
+        Integrator time step [s]; None for :data:`DEFAULT_DT`.
+    joint_resistance
+        Passive joint resistance; None for the calibrated default.
+    gravity
+        Gravity on.
+    stop_after_head_impact
+        Stop this long [s] after the first head contact instead of at ``t_end`` (for HCT-only studies).
+    posture_label
+        Label of the posture in the summary (default from the posture's targets, e.g. "THUMS:3").
+
+    Returns
+    -------
+    ImpactResult
+        Frozen result; ``hct`` is None (with a :class:`HeadImpactWarning`) when the head never hits.
+
+    Raises
+    ------
+    ImpactInputError
+        For invalid inputs.
+    SimulationUnstableError
+        When the integration goes unstable (non-finite state, energy blow-up), with the time and place.
+    """
+    if not isinstance(vehicle, GenericVehicle):
+        raise ImpactInputError(f"vehicle must be a GenericVehicle, got {type(vehicle).__name__}")
+    if not (hasattr(posture, "q") and hasattr(posture, "pedestrian")):
+        raise ImpactInputError(
+            f"posture must be a pedcert.posture.PostureResult (with .q and .pedestrian), "
+            f"got {type(posture).__name__}"
+        )
+    speed = float(speed)
+    if not (math.isfinite(speed) and 0 < speed <= 40):
+        raise ImpactInputError(f"speed = {speed} m/s must lie in (0, 40] m/s (pass m/s: 40 km/h = 11.11 m/s)")
+    if not (math.isfinite(t_end) and 0 < t_end <= 1.0):
+        raise ImpactInputError(f"t_end = {t_end} s must lie in (0, 1] s")
+    step = DEFAULT_DT if dt is None else float(dt)
+    settings = IntegratorSettings(
+        dt=step, friction=friction, ground_friction=ground_friction, gravity=gravity
+    )
+    if stop_after_head_impact is not None and not stop_after_head_impact >= 0:
+        raise ImpactInputError(f"stop_after_head_impact = {stop_after_head_impact} s must be >= 0")
+    from pedcert.corridors import Impactor, layer_force
+
+    system = ImpactSystem.build(posture.pedestrian, vehicle.test_mass)
+    placement = place_pedestrian(system, np.asarray(posture.q), vehicle)
+    v0 = np.zeros(system.model.nv)
+    v0[system.iv_vehicle] = speed
+    law = default_joint_resistance() if joint_resistance is None else joint_resistance
+    joints = law.bind(system.model, placement.q)
+    start = _time.perf_counter()
+    raw = integrate(
+        system,
+        vehicle,
+        placement.q,
+        v0,
+        t_end,
+        settings,
+        joints,
+        vehicle.foam_parameters(),
+        layer_force,
+        Impactor,
+        stop_after_head_contact=stop_after_head_impact,
+    )
+    wall = _time.perf_counter() - start
+    return _postprocess(
+        raw,
+        vehicle,
+        system,
+        placement.x_vehicle,
+        speed,
+        settings,
+        wall,
+        posture_label or _posture_label(posture),
+        f"{placement.first_contact}/{placement.first_region}",
+    )
+
+
+def _postprocess(
+    raw: RawRun,
+    vehicle: GenericVehicle,
+    system: ImpactSystem,
+    x0: float,
+    speed: float,
+    settings: IntegratorSettings,
+    wall: float,
+    label: str,
+    first_contact: str,
+) -> ImpactResult:
+    dt = settings.dt
+    t_last = float(raw.time[-1])
+    n_out = math.floor(t_last / OUTPUT_DT + 1e-9) + 1
+    time_out = np.arange(n_out) * OUTPUT_DT
+    displacement_raw = raw.x_vehicle - raw.x_vehicle[0]
+    view = raw.sensors.copy()
+    view[:, :, 0] -= displacement_raw[:, None]
+    hc = raw.sensors[:, raw.sensor_names.index("HC")]
+    acc_raw = np.zeros(len(raw.time))
+    if len(raw.time) > 2:
+        acc_raw[1:-1] = np.linalg.norm(hc[2:] - 2 * hc[1:-1] + hc[:-2], axis=1) / dt**2
+    region_raw = np.linalg.norm(raw.region_force, axis=2)
+    total_raw = np.linalg.norm(raw.region_force.sum(axis=1), axis=1)
+    head_raw = np.linalg.norm(raw.head_force, axis=1)
+    ground_raw = np.linalg.norm(raw.ground_force, axis=1)
+    res = lambda values: _resample(raw.time, values, time_out)  # noqa: E731
+    region_force = res(region_raw)
+    head_force = res(head_raw)
+    head_acc = res(acc_raw)
+    bumper = (
+        region_force[:, vehicle.region_names.index("bumper")] if "bumper" in vehicle.region_names else None
+    )
+    # Event times on the integrator's own grid (interpolation would smear them by up to one step).
+    times = head_contact_times(
+        raw.time,
+        region_raw[:, vehicle.region_names.index("bumper")] if bumper is not None else total_raw,
+        head_raw,
+        acc_raw,
+    )
+    warn: list[str] = []
+    point = wad = impact_speed = normal_speed = None
+    if times.h_force is None:
+        message = (
+            f"the head did not touch the vehicle within {t_last * 1e3:.1f} ms "
+            f"({vehicle.category}, {speed * 3.6:.1f} km/h): no HCT; run longer (t_end) to find it"
+        )
+        warn.append(message)
+        warnings.warn(message, HeadImpactWarning, stacklevel=3)
+    else:
+        k = int(np.searchsorted(raw.time, times.h_force - 1e-12))
+        rows = np.flatnonzero(np.isfinite(raw.head_contact[: k + 1, 0]))
+        if len(rows):
+            x_rel, z, vx, vz = raw.head_contact[rows[-1]]
+            local = np.array([x_rel, z])
+            d = vehicle.distance(local.reshape(1, 2))
+            normal = d.normal[0]
+            point = (float(x_rel + x0), float(z))
+            wad = vehicle.wrap_around_distance(local)
+            impact_speed = float(np.hypot(vx, vz))
+            normal_speed = float(-(vx * normal[0] + vz * normal[1]))
+    pedestrian_mass = system.pedestrian_mass()
+    outline = vehicle.outline().copy()
+    outline[:, 0] += x0
+    return ImpactResult(
+        vehicle=vehicle.category,
+        posture=label,
+        speed=speed,
+        friction=settings.friction,
+        ground_friction=settings.ground_friction,
+        dt=dt,
+        t_end=t_last,
+        time=time_out,
+        sensors=raw.sensor_names,
+        trajectories=res(view),
+        vehicle_displacement=res(displacement_raw),
+        vehicle_speed=res(raw.v_vehicle),
+        regions=vehicle.region_names,
+        region_force=region_force,
+        total_force=res(total_raw),
+        head_force=head_force,
+        ground_force=res(ground_raw),
+        head_acceleration=head_acc,
+        energy=res(raw.energy),
+        energy_terms=ENERGY_TERMS,
+        outline=outline,
+        c_time=times.c,
+        h_time=times.h_force,
+        h_time_acceleration=times.h_acceleration,
+        hct=times.hct,
+        head_impact_point=point,
+        head_wad=wad,
+        head_impact_speed=impact_speed,
+        head_impact_normal_speed=normal_speed,
+        initial_kinetic_energy=float(raw.energy[0, 0]),
+        pedestrian_relative_energy=0.5 * pedestrian_mass * speed**2,
+        first_contact=first_contact,
+        wall_time=wall,
+        steps=len(raw.time),
+        warnings=tuple(warn),
+    )
