@@ -194,7 +194,7 @@ class ImpactResult:
 
     @property
     def energy_error_fraction(self) -> float:
-        """Return :attr:`energy_balance_error` over the pedestrian's kinetic energy relative to the vehicle."""
+        """Return :attr:`energy_balance_error` over the pedestrian's kinetic energy relative to the car."""
         return self.energy_balance_error / self.pedestrian_relative_energy
 
     def sensor(self, name: str) -> np.ndarray:
