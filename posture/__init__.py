@@ -1,19 +1,54 @@
 """Pedestrian posture by inverse kinematics to the posture table (procedure section 3).
 
+Typical use::
+
+    from pedcert.posture import posture_targets, solve_posture
+
+    result = solve_posture(posture_targets("THUMS", 3))  # the reference posture
+    print(result.table())  # requested, achieved and residual of every target
+    result.save_json("posture.json")
+
+Modules: :mod:`~pedcert.posture.pedestrian` (the model), :mod:`~pedcert.posture.landmarks`,
+:mod:`~pedcert.posture.collision`, :mod:`~pedcert.posture.targets` (the posture table),
+:mod:`~pedcert.posture.conventions` (how each target is measured), :mod:`~pedcert.posture.solver` (the IK),
+:mod:`~pedcert.posture.result`, :mod:`~pedcert.posture.plot`, :mod:`~pedcert.posture.cli`.
+
 Package data: ``data/postures.csv``, the posture table (THUMS postures 1-11, GHBMC postures 1-3).
 """
 
 from pedcert.posture.collision import CollisionPrimitive
+from pedcert.posture.conventions import TARGET_DEFINITIONS, measure_targets
 from pedcert.posture.errors import PostureInputError, PostureSolverError, TargetsNotMetError
 from pedcert.posture.landmarks import LANDMARK_NAMES
 from pedcert.posture.pedestrian import SCALE_GROUPS, Pedestrian
+from pedcert.posture.result import PostureResult, TargetResidual, load_posture
+from pedcert.posture.solver import SolverOptions, solve_posture
+from pedcert.posture.targets import (
+    TARGET_COLUMNS,
+    PostureTargets,
+    posture_table,
+    posture_targets,
+    read_targets_csv,
+)
 
 __all__ = [
     "LANDMARK_NAMES",
     "SCALE_GROUPS",
+    "TARGET_COLUMNS",
+    "TARGET_DEFINITIONS",
     "CollisionPrimitive",
     "Pedestrian",
     "PostureInputError",
+    "PostureResult",
     "PostureSolverError",
+    "PostureTargets",
+    "SolverOptions",
+    "TargetResidual",
     "TargetsNotMetError",
+    "load_posture",
+    "measure_targets",
+    "posture_table",
+    "posture_targets",
+    "read_targets_csv",
+    "solve_posture",
 ]

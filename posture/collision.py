@@ -167,13 +167,15 @@ def build_primitives(
     return tuple(prims)
 
 
-def stretch_primitive(primitive: CollisionPrimitive, factor: float) -> CollisionPrimitive:
-    """Stretch a primitive with its body by ``factor`` along the body's y axis (the segment's length).
+def stretch_primitive(primitive: CollisionPrimitive, factor: float, axis: int = 1) -> CollisionPrimitive:
+    """Stretch a primitive with its body by ``factor`` along body axis ``axis`` (y: the segment's length).
 
     The centre moves with the stretch; a capsule along y gets ``length * factor`` (radius unchanged, the
     segment gets longer, not thicker); a box gets its y extent scaled; a sphere keeps its radius.
     """
-    stretch = np.diag([1.0, factor, 1.0])
+    diagonal = np.ones(3)
+    diagonal[axis] = factor
+    stretch = np.diag(diagonal)
     placement = pin.SE3(primitive.placement.rotation.copy(), stretch @ primitive.placement.translation)
     axes = stretch @ primitive.placement.rotation  # images of the local axes
     gains = np.linalg.norm(axes, axis=0)

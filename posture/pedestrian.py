@@ -9,10 +9,11 @@ World frame at the neutral configuration with the free-flyer at identity: x ante
 pelvis origin at the world origin (the loader's root placement rotates the URDF's y-up body frames to z-up).
 
 Segment-length scale factors (:data:`SCALE_GROUPS`) stretch body segments along their long axis (the body
-frame's y axis): every translation expressed in a stretched body's frame (child joint placements, landmark
-offsets, collision primitive centres, the centre of mass) has its y component multiplied by the factor; the
-rotational inertia is that of the mass distribution stretched the same way (mass unchanged):
-``C = tr(I)/2 E - I``, ``C' = S C S``, ``I' = tr(C') E - C'`` with ``S = diag(1, s, 1)``.
+frame's y axis; x, heel to toe, for the feet, :data:`SCALE_AXES`): every translation expressed in a
+stretched body's frame (child joint placements, landmark offsets, collision primitive centres, the centre of
+mass) has that component multiplied by the factor; the rotational inertia is that of the mass distribution
+stretched the same way (mass unchanged): ``C = tr(I)/2 E - I``, ``C' = S C S``, ``I' = tr(C') E - C'`` with
+``S = diag(1, s, 1)`` (for y).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from pedcert.posture.collision import CollisionPrimitive, build_primitives, stre
 from pedcert.posture.errors import PostureInputError
 from pedcert.posture.landmarks import LANDMARK_NAMES, LandmarkDefinition, landmark_definitions
 
-__all__ = ["SCALE_FACTOR_LIMITS", "SCALE_GROUPS", "Pedestrian"]
+__all__ = ["SCALE_AXES", "SCALE_FACTOR_LIMITS", "SCALE_GROUPS", "Pedestrian", "stretch_matrix"]
 
 #: Segment-length scale groups: the joints whose bodies are stretched along their y axis.
 SCALE_GROUPS: dict[str, tuple[str, ...]] = {
@@ -36,7 +37,10 @@ SCALE_GROUPS: dict[str, tuple[str, ...]] = {
     "shank": ("right_knee_Z", "left_knee_Z"),  # knee centre to ankle centre
     "trunk": ("root_joint", "middle_lumbar_X", "middle_thoracic_Y"),  # hip centres to C7/T1 and shoulders
     "neck": ("middle_cervical_Y",),  # C7/T1 to the head (HC, C1, head sphere)
+    "foot": ("right_ankle_X", "left_ankle_X"),  # foot length: heel and toes relative to the ankle centre
 }
+#: Body axis each group stretches: the long axis y of the segments, x (heel to toe) for the feet.
+SCALE_AXES: dict[str, int] = {"thigh": 1, "shank": 1, "trunk": 1, "neck": 1, "foot": 0}
 
 #: Range accepted by :meth:`Pedestrian.with_scale_factors` [-] (the IK's default bounds are narrower).
 SCALE_FACTOR_LIMITS: tuple[float, float] = (0.8, 1.2)
@@ -99,8 +103,15 @@ def _load(stature_m: float | None, mass_kg: float | None) -> _Loaded:
     return _Loaded(robot.model, _mesh_bounds(robot.visual_model, robot.model))
 
 
-def _stretch_inertia(inertia: pin.Inertia, factor: float) -> pin.Inertia:
-    stretch = np.diag([1.0, factor, 1.0])
+def stretch_matrix(factor: float, axis: int = 1) -> np.ndarray:
+    """Return the diagonal matrix stretching body axis ``axis`` (0 x, 1 y, 2 z) by ``factor``."""
+    diagonal = np.ones(3)
+    diagonal[axis] = factor
+    return np.diag(diagonal)
+
+
+def _stretch_inertia(inertia: pin.Inertia, factor: float, axis: int) -> pin.Inertia:
+    stretch = stretch_matrix(factor, axis)
     rot = inertia.inertia
     second = 0.5 * np.trace(rot) * np.eye(3) - rot
     second = stretch @ second @ stretch
@@ -114,7 +125,8 @@ def _stretched_model(base: pin.Model, factors: Mapping[str, float]) -> pin.Model
         factor = float(factors[group])
         if factor == 1.0:
             continue
-        stretch = np.diag([1.0, factor, 1.0])
+        axis = SCALE_AXES[group]
+        stretch = stretch_matrix(factor, axis)
         for name in joints:
             body = base.getJointId(name)
             for child in range(1, base.njoints):
@@ -127,7 +139,7 @@ def _stretched_model(base: pin.Model, factors: Mapping[str, float]) -> pin.Model
                     new = pin.Frame(frame)
                     new.placement = pin.SE3(frame.placement.rotation, stretch @ frame.placement.translation)
                     model.frames[fid] = new
-            model.inertias[body] = _stretch_inertia(base.inertias[body], factor)
+            model.inertias[body] = _stretch_inertia(base.inertias[body], factor, axis)
     return model
 
 
@@ -252,9 +264,9 @@ class Pedestrian:
         frame_group = {}
         for group, joints in SCALE_GROUPS.items():
             for name in joints:
-                frame_group[base.getJointId(name)] = factors[group]
+                frame_group[base.getJointId(name)] = (factors[group], SCALE_AXES[group])
         primitives = tuple(
-            stretch_primitive(p, frame_group.get(base.frames[p.frame_id].parentJoint, 1.0))
+            stretch_primitive(p, *frame_group.get(base.frames[p.frame_id].parentJoint, (1.0, 1)))
             for p in base_primitives
         )
         return cls(

@@ -1,0 +1,540 @@
+"""Inverse kinematics of the pedestrian to posture targets: bounded Levenberg-Marquardt on Pinocchio.
+
+Unknowns: the free-flyer pose, the 36 joint angles, and the segment-length scale factors of
+:data:`~pedcert.posture.pedestrian.SCALE_GROUPS` (bounded, by default 0.92 to 1.08; any group can be fixed).
+
+Weighted least squares, three tiers of residuals (all smooth, all with exact Jacobians):
+
+1. **Targets** (weight 10 per mm and per 0.25 deg): every target of the row, measured from landmarks with
+   :mod:`pedcert.posture.conventions`.
+2. **Placement** (3 x the target weight): both heels on z = 0, both soles flat (each foot's sole normal
+   vertical), AC midpoint at x = y = 0.
+3. **Natural upright stance** (weights of order 1 per rad and per 0.1 m, so they only choose among postures
+   that meet the targets): pelvis level (no obliquity, no tilt), spine, neck and all other joints close to
+   the model's neutral (so the trunk leans only as much as HC_x asks, shared by lumbar, thoracic and cervical
+   joints), upper arms and forearms in parasagittal planes (elbow and styloid at the shoulder's y), feet
+   parallel to x (no toe-out) at the model's hip width (ankle centre at the hip centre's y), scale factors
+   close to 1.
+
+Jacobians: landmark positions use Pinocchio frame Jacobians (``LOCAL_WORLD_ALIGNED``, linear part); sole
+normals and foot axes use the angular part (``d(R e) = -[R e]x J_w``); scale factors act on translations
+of stretched bodies, so ``dp/ds = sum R_body @ (0, y0, 0)`` over the stretched bodies on the landmark's path
+(``y0`` the base offset of the next joint or of the landmark in that body). Bounds: projected steps with an
+active set (a variable on a bound whose gradient pushes outwards is frozen for the step). The Pinocchio
+model copy and its data are created once per solve; a step only rewrites the stretched translations.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from pedcert.posture.conventions import TARGET_DEFINITIONS, target_gradients
+from pedcert.posture.errors import PostureInputError, PostureSolverError, TargetsNotMetError
+from pedcert.posture.pedestrian import SCALE_AXES, SCALE_GROUPS, Pedestrian
+from pedcert.posture.result import PostureResult, shortfall_message
+from pedcert.posture.targets import LENGTH_TARGETS, TARGET_COLUMNS, PostureTargets
+
+__all__ = ["SolverOptions", "solve_posture"]
+
+#: Relative weight of the stance tier against the constraint tier (targets and placement) [-].
+_CONSTRAINT_EPS = 1e-8
+#: Stop when every constraint row is below this (weighted: 0.01 mm, 0.0025 deg) [-] ...
+_CONSTRAINT_DONE = 0.1
+#: ... and the objective decreased by less than this fraction in the last iteration [-].
+_STANCE_DONE = 1e-2
+#: Proximal damping of the stance tier: limits how far one step moves along the targets' null space [-].
+_DAMPING = 0.1
+#: Largest step of one iteration in any variable [rad, m, -].
+_MAX_STEP = 0.5
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_GROUPS = tuple(SCALE_GROUPS)
+_AXES = tuple(SCALE_AXES[g] for g in _GROUPS)
+#: Joints regularised harder towards neutral: the spine and neck share the trunk lean.
+_SPINE_PREFIXES = ("middle_lumbar", "middle_thoracic", "middle_cervical")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Options of :func:`solve_posture`.
+
+    Attributes
+    ----------
+    tolerance_mm : float
+        Acceptance tolerance of length targets [mm].
+    tolerance_deg : float
+        Acceptance tolerance of angle targets [deg].
+    scale_bounds : tuple[float, float]
+        Bounds of the free segment-length factors [-].
+    max_iterations : int
+        Levenberg-Marquardt iterations (Jacobian evaluations).
+    regularization : float
+        Multiplier of the natural-stance weights [-] (1 = documented defaults).
+    """
+
+    tolerance_mm: float = 2.0
+    tolerance_deg: float = 0.5
+    scale_bounds: tuple[float, float] = (0.92, 1.08)
+    max_iterations: int = 200
+    regularization: float = 1.0
+
+    def __post_init__(self) -> None:
+        lo, hi = self.scale_bounds
+        if not 0.5 < lo <= 1.0 <= hi < 1.5:
+            raise PostureInputError(
+                f"scale_bounds {self.scale_bounds} must satisfy 0.5 < low <= 1 <= high < 1.5"
+            )
+        if self.tolerance_mm <= 0 or self.tolerance_deg <= 0:
+            raise PostureInputError("tolerance_mm and tolerance_deg must be positive")
+        if self.max_iterations < 1:
+            raise PostureInputError(f"max_iterations={self.max_iterations} must be at least 1")
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class _Problem:
+    """The weighted residual of one solve, with its Jacobian (model copy and data built once)."""
+
+    W_LENGTH = 10.0 / 0.001  # target tier: 10 per mm [1/m]
+    W_ANGLE = 10.0 / math.radians(0.25)  # target tier: 10 per 0.25 deg [1/rad]
+
+    def __init__(
+        self, pedestrian: Pedestrian, targets: PostureTargets, free: tuple[str, ...], reg: float
+    ) -> None:
+        base = pedestrian.base_model
+        self.model = pin.Model(base)
+        self.data = self.model.createData()
+        self.nv = self.model.nv
+        self.targets = targets
+        self.names = tuple(name for name in TARGET_COLUMNS if name in targets.values)
+        self.goal = np.array([targets.values[n] for n in self.names])
+        self.w_targets = np.array(
+            [self.W_LENGTH if n in LENGTH_TARGETS else self.W_ANGLE for n in self.names]
+        )
+        self.free_groups = tuple(_GROUPS.index(g) for g in free)
+        # Translations rewritten by the scale factors: (index, base translation, group index).
+        body_group = {base.getJointId(j): gi for gi, g in enumerate(_GROUPS) for j in SCALE_GROUPS[g]}
+        self.body_group = body_group
+        self.joint_items = [
+            (c, base.jointPlacements[c].translation.copy(), body_group[base.parents[c]])
+            for c in range(2, base.njoints)
+            if base.parents[c] in body_group
+        ]
+        self.fid = dict(pedestrian.landmark_frames)
+        self.frame_items = [
+            (fid, base.frames[fid].placement.translation.copy(), body_group[base.frames[fid].parentJoint])
+            for fid in self.fid.values()
+            if base.frames[fid].parentJoint in body_group
+        ]
+        self._base = base
+        self._scales: np.ndarray | None = None
+        used = {"heel_R", "heel_L", "AC", "AC_R", "AC_L", "MR", "ML", "shoulder_R", "shoulder_L"}
+        used |= {"elbow_R", "elbow_L", "styloid_R", "styloid_L"}
+        for name in self.names:
+            used |= set(TARGET_DEFINITIONS[name].landmarks)
+        self.used = tuple(sorted(used))
+        self.paths = {name: self._scale_path(self.fid[name]) for name in self.used}
+        self.foot = {
+            s: self.model.getFrameId(f"{side}_foot", pin.FrameType.BODY)
+            for s, side in (("R", "right"), ("L", "left"))
+        }
+        self.pelvis = self.model.getFrameId("middle_pelvis", pin.FrameType.BODY)
+        # Bounds in tangent space (the free-flyer's 6 are unbounded) and joint regularisation weights.
+        lo = np.full(self.nv, -np.inf)
+        hi = np.full(self.nv, np.inf)
+        self.w_joint = np.zeros(self.nv)
+        self.joint_names = [""] * self.nv
+        for j in range(2, self.model.njoints):
+            joint = self.model.joints[j]
+            lo[joint.idx_v] = self.model.lowerPositionLimit[joint.idx_q]
+            hi[joint.idx_v] = self.model.upperPositionLimit[joint.idx_q]
+            spine = self.model.names[j].startswith(_SPINE_PREFIXES)
+            self.w_joint[joint.idx_v] = reg * (1.0 if spine else 0.1)
+            self.joint_names[joint.idx_v] = self.model.names[j]
+        self.lower, self.upper = lo, hi
+        self.reg = reg
+        self.w_place = 3.0 * self.W_LENGTH
+        self.w_flat = 3.0 * self.W_ANGLE
+        #: Rows 0 .. n_constraints-1 of the residual are constraints (targets, heels, AC, flat soles).
+        self.n_constraints = len(self.names) + 8
+
+    def _scale_path(self, fid: int) -> list[tuple[int, float, int]]:
+        """Stretched bodies between a frame and the root: (body joint id, base offset, group index)."""
+        base = self._base
+        frame = base.frames[fid]
+        path = []
+        if frame.parentJoint in self.body_group:
+            path.append(
+                (frame.parentJoint, frame.placement.translation.copy(), self.body_group[frame.parentJoint])
+            )
+        child = frame.parentJoint
+        while child > 1:
+            body = base.parents[child]
+            if body in self.body_group:
+                path.append((body, base.jointPlacements[child].translation.copy(), self.body_group[body]))
+            child = body
+        return path
+
+    def set_scales(self, scales: np.ndarray) -> None:
+        if self._scales is not None and np.array_equal(scales, self._scales):
+            return
+        model = self.model
+        for c, t0, g in self.joint_items:
+            t = t0.copy()
+            t[_AXES[g]] *= scales[g]
+            model.jointPlacements[c].translation = t
+        for fid, t0, g in self.frame_items:
+            t = t0.copy()
+            t[_AXES[g]] *= scales[g]
+            model.frames[fid].placement.translation = t
+        self._scales = scales.copy()
+
+    def evaluate(
+        self, q: np.ndarray, scales: np.ndarray, jacobian: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Weighted residual and its Jacobian with respect to (v [nv], free scale factors)."""
+        model, data = self.model, self.data
+        self.set_scales(scales)
+        if jacobian:
+            pin.computeJointJacobians(model, data, q)
+        else:
+            pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        ng = len(_GROUPS)
+        pos: dict[str, np.ndarray] = {}
+        jac: dict[str, np.ndarray] = {}
+        for name in self.used:
+            fid = self.fid[name]
+            pos[name] = data.oMf[fid].translation.copy()
+            if jacobian:
+                full = np.zeros((3, self.nv + ng))
+                full[:, : self.nv] = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
+                for body, t0, g in self.paths[name]:
+                    axis = _AXES[g]
+                    full[:, self.nv + g] += data.oMi[body].rotation[:, axis] * t0[axis]
+                jac[name] = full
+        rows: list[np.ndarray] = []
+        jrows: list[np.ndarray] = []
+        ncol = self.nv + ng
+
+        def add(value: float, weight: float, grad: np.ndarray | None) -> None:
+            rows.append(np.array([weight * value]))
+            if jacobian:
+                jrows.append((weight * grad).reshape(1, ncol))
+
+        def point_row(name: str, axis: int) -> np.ndarray | None:
+            return jac[name][axis] if jacobian else None
+
+        def diff_row(a: str, b: str, axis: int) -> np.ndarray | None:
+            return jac[a][axis] - jac[b][axis] if jacobian else None
+
+        # 1. Targets.
+        from pedcert.posture.conventions import measure_targets
+
+        measured = measure_targets(pos, self.names)
+        for k, name in enumerate(self.names):
+            grad = None
+            if jacobian:
+                grad = np.zeros(ncol)
+                for lm, g in target_gradients(name, pos).items():
+                    grad += g @ jac[lm]
+            add(measured[name] - self.goal[k], self.w_targets[k], grad)
+        # 2. Placement: heels on the ground, AC at x = y = 0, soles flat.
+        for heel in ("heel_R", "heel_L"):
+            add(pos[heel][2], self.w_place, point_row(heel, 2))
+        add(pos["AC"][0], self.w_place, point_row("AC", 0))
+        add(pos["AC"][1], self.w_place, point_row("AC", 1))
+        w_reg = self.reg
+        axis_terms = [(self.foot[s], 1, (0, 1), self.w_flat) for s in "RL"]  # sole normal vertical
+        axis_terms += [(self.foot[s], 0, (1,), 3.0 * w_reg) for s in "RL"]  # feet parallel to x
+        axis_terms.append((self.pelvis, 1, (0, 1), 10.0 * w_reg))  # pelvis level
+        for fid, column, comps, weight in axis_terms:
+            vector = data.oMf[fid].rotation[:, column]
+            dvec = None
+            if jacobian:
+                jw = pin.getFrameJacobian(model, data, fid, _LWA)[3:]
+                dvec = np.zeros((3, ncol))
+                dvec[:, : self.nv] = -_skew(vector) @ jw
+            for c in comps:
+                add(vector[c], weight, dvec[c] if jacobian else None)
+        # 3. Natural stance.
+        w_len = 30.0 * w_reg
+        for s in "RL":
+            add(pos[f"M{s}"][1] - pos[f"AC_{s}"][1], w_len, diff_row(f"M{s}", f"AC_{s}", 1))
+            add(
+                pos[f"elbow_{s}"][1] - pos[f"shoulder_{s}"][1],
+                w_len,
+                diff_row(f"elbow_{s}", f"shoulder_{s}", 1),
+            )
+            add(
+                pos[f"styloid_{s}"][1] - pos[f"elbow_{s}"][1],
+                w_len,
+                diff_row(f"styloid_{s}", f"elbow_{s}", 1),
+            )
+        angles = np.zeros(self.nv)
+        angles[6:] = q[7:]
+        r_joint = self.w_joint * angles
+        r_scale = 10.0 * w_reg * (scales - 1.0)
+        r = np.concatenate([np.concatenate(rows), r_joint[6:], r_scale])
+        if not jacobian:
+            return r, None
+        j_joint = np.zeros((self.nv - 6, ncol))
+        j_joint[:, 6 : self.nv] = np.diag(self.w_joint[6:])
+        j_scale = np.zeros((ng, ncol))
+        j_scale[:, self.nv :] = 10.0 * w_reg * np.eye(ng)
+        full = np.vstack([np.vstack(jrows), j_joint, j_scale])
+        keep = list(range(self.nv)) + [self.nv + g for g in self.free_groups]
+        return r, full[:, keep]
+
+
+def _check_targets(targets: PostureTargets) -> None:
+    if not isinstance(targets, PostureTargets):
+        raise PostureInputError(
+            "targets must be a PostureTargets (from posture_targets() or read_targets_csv()), "
+            f"got {type(targets).__name__}"
+        )
+
+
+def _penalty_step(
+    jc: np.ndarray,
+    jr: np.ndarray,
+    c: np.ndarray,
+    rho: np.ndarray,
+    mu: float,
+    eps: float,
+    at_lo: np.ndarray,
+    at_hi: np.ndarray,
+) -> np.ndarray:
+    """Levenberg-Marquardt step of ``|rho|^2 + |c|^2 / eps`` on the variables free of their bounds.
+
+    The normal equations are solved in their augmented form
+    ``[[Jr'Jr + mu (1 + diag), Jc'], [Jc, -eps I]] [d; y] = -[Jr' rho; c]``, which is well conditioned
+    although the constraint tier weighs ``1/eps`` times more than the stance tier: the constraints are met to
+    machine precision when they can be, and in the least-squares sense when they cannot (unreachable
+    targets). Variables on a bound that the step would push through it are frozen and the step recomputed.
+    """
+    nc = len(c)
+    mask = np.ones(jc.shape[1], dtype=bool)
+    delta = np.zeros(jc.shape[1])
+    for _pass in range(8):
+        n = int(mask.sum())
+        hess = jr[:, mask].T @ jr[:, mask]
+        hess[np.diag_indices(n)] += mu * (1.0 + np.diag(hess))
+        kkt = np.block([[hess, jc[:, mask].T], [jc[:, mask], -eps * np.eye(nc)]])
+        rhs = -np.concatenate([jr[:, mask].T @ rho, c])
+        sol = np.linalg.solve(kkt, rhs)
+        delta[:] = 0.0
+        delta[mask] = sol[:n]
+        outward = mask & ((at_lo & (delta < 0)) | (at_hi & (delta > 0)))
+        if not outward.any():
+            break
+        mask &= ~outward
+    return delta
+
+
+def _initial_guess(pedestrian: Pedestrian, targets: PostureTargets, q: np.ndarray) -> np.ndarray:
+    """Planar first guess from the angle targets: hip, knee and ankle flexion, shoulder and elbow flexion.
+
+    In the model all ``*_hip_Z``, ``*_shoulder_Z`` and ``*_elbow_Z`` joints flex forward about the body's
+    lateral axis, ``*_knee_Z`` flexes the shank backwards, and ``*_ankle_Z = knee - hip`` keeps the sole
+    level. The free-flyer then puts the soles on z = 0 and AC at x = y = 0.
+    """
+    model = pedestrian.model
+    values = {name: math.degrees(v) for name, v in targets.values.items() if name not in LENGTH_TARGETS}
+    q = q.copy()
+
+    def put(joint: str, angle_deg: float) -> None:
+        j = model.getJointId(joint)
+        idx = model.joints[j].idx_q
+        q[idx] = np.clip(
+            math.radians(angle_deg), model.lowerPositionLimit[idx], model.upperPositionLimit[idx]
+        )
+
+    for side, thigh, knee, arm, elbow in (("right", "K", "G", "T", "V"), ("left", "M", "H", "U", "W")):
+        hip = values.get(thigh, 90.0) - 90.0
+        flexion = 180.0 - values.get(knee, 180.0)
+        put(f"{side}_hip_Z", hip)
+        put(f"{side}_knee_Z", flexion)
+        put(f"{side}_ankle_Z", flexion - hip)
+        put(f"{side}_shoulder_Z", values.get(arm, 90.0) - 90.0)
+        put(f"{side}_elbow_Z", 180.0 - values.get(elbow, 180.0))
+    marks = pedestrian.landmarks(q)
+    shift = -np.array([marks["AC"][0], marks["AC"][1], 0.5 * (marks["heel_R"][2] + marks["heel_L"][2])])
+    q[:3] += model.jointPlacements[1].rotation.T @ shift
+    return q
+
+
+def solve_posture(
+    targets: PostureTargets,
+    pedestrian: Pedestrian | None = None,
+    *,
+    fixed_scale_factors: Mapping[str, float] | None = None,
+    warm_start: PostureResult | np.ndarray | None = None,
+    options: SolverOptions | None = None,
+) -> PostureResult:
+    """Position the pedestrian to the targets by inverse kinematics.
+
+    Parameters
+    ----------
+    targets : PostureTargets
+        A row of the posture table (:func:`~pedcert.posture.targets.posture_targets`) or a user's row.
+    pedestrian : Pedestrian, optional
+        The model to position; ``Pedestrian.load()`` by default. Its scale factors are the starting values.
+    fixed_scale_factors : Mapping[str, float], optional
+        Segment-length factors to hold fixed, by group (e.g. ``{"thigh": 1.0}``); pass every group of
+        :data:`~pedcert.posture.pedestrian.SCALE_GROUPS` to solve without scaling. The other groups are free
+        within ``options.scale_bounds``.
+    warm_start : PostureResult or np.ndarray, optional
+        Start from a previous result (its q and scale factors) or from a configuration of ``pedestrian``.
+        By default the solve starts from the neutral standing posture.
+    options : SolverOptions, optional
+        Tolerances, bounds, iterations.
+
+    Returns
+    -------
+    PostureResult
+        Every target within tolerance, on the rescaled pedestrian.
+
+    Raises
+    ------
+    TargetsNotMetError
+        If the solve ends with some target out of tolerance (message: each target, requested, reachable,
+        shortfall, and the joint limits or scale bounds that bind); ``.result`` keeps the best posture.
+    PostureSolverError
+        If the residuals become non-finite.
+    PostureInputError
+        For invalid targets, factors or warm start.
+    """
+    start = time.perf_counter()
+    _check_targets(targets)
+    options = SolverOptions() if options is None else options
+    pedestrian = Pedestrian.load() if pedestrian is None else pedestrian
+    scales = np.array([pedestrian.scale_factors[g] for g in _GROUPS], dtype=float)
+    if isinstance(warm_start, PostureResult):
+        q = np.array(warm_start.q, dtype=float)
+        scales = np.array([warm_start.scale_factors[g] for g in _GROUPS], dtype=float)
+        if q.shape != (pedestrian.model.nq,):
+            raise PostureInputError(f"warm start q has shape {q.shape}, expected ({pedestrian.model.nq},)")
+    elif warm_start is not None:
+        q = np.array(pedestrian.check_configuration(warm_start), dtype=float)
+    else:
+        q = _initial_guess(pedestrian, targets, pedestrian.neutral())
+    fixed = dict(fixed_scale_factors or {})
+    unknown = sorted(set(fixed) - set(_GROUPS))
+    if unknown:
+        raise PostureInputError(
+            f"unknown scale group(s) {unknown} in fixed_scale_factors; groups are {list(_GROUPS)}"
+        )
+    for group, value in fixed.items():
+        scales[_GROUPS.index(group)] = float(value)
+    lo_s, hi_s = options.scale_bounds
+    free = tuple(g for g in _GROUPS if g not in fixed)
+    for group in free:
+        i = _GROUPS.index(group)
+        scales[i] = min(max(scales[i], lo_s), hi_s)
+    problem = _Problem(pedestrian, targets, free, options.regularization)
+    q = np.clip(
+        q, np.r_[np.full(7, -np.inf), problem.lower[6:]], np.r_[np.full(7, np.inf), problem.upper[6:]]
+    )
+    free_idx = np.array([_GROUPS.index(g) for g in free], dtype=int)
+    lower = np.concatenate([problem.lower, np.full(len(free), lo_s)])
+    upper = np.concatenate([problem.upper, np.full(len(free), hi_s)])
+    nv = problem.nv
+
+    def unpack(q: np.ndarray, scales: np.ndarray) -> np.ndarray:
+        x = np.zeros(nv + len(free))
+        x[6:nv] = q[7:]
+        x[nv:] = scales[free_idx]
+        return x
+
+    def step(q: np.ndarray, scales: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q_new = pin.integrate(problem.model, q, delta[:nv])
+        q_new[7:] = np.clip(q_new[7:], problem.lower[6:], problem.upper[6:])
+        s_new = scales.copy()
+        s_new[free_idx] = np.clip(scales[free_idx] + delta[nv:], lo_s, hi_s)
+        return q_new, s_new
+
+    nc = problem.n_constraints
+    eps = _CONSTRAINT_EPS
+
+    def merit(r: np.ndarray) -> float:
+        return 0.5 * float(r[nc:] @ r[nc:]) + 0.5 / eps * float(r[:nc] @ r[:nc])
+
+    r, jac = problem.evaluate(q, scales)
+    current = merit(r)
+    mu = _DAMPING
+    iterations = 0
+    for iterations in range(1, options.max_iterations + 1):
+        if not np.isfinite(current):
+            raise PostureSolverError(f"{targets.label}: non-finite residual at iteration {iterations}")
+        assert jac is not None
+        x = unpack(q, scales)
+        at_lo = x - lower <= 1e-12
+        at_hi = upper - x <= 1e-12
+        delta = _penalty_step(jac[:nc], jac[nc:], r[:nc], r[nc:], mu, eps, at_lo, at_hi)
+        # Trust region (largest change per variable), then projection onto the bounds.
+        delta *= min(1.0, _MAX_STEP / max(float(np.max(np.abs(delta))), 1e-300))
+        delta = np.clip(x + delta, lower, upper) - x
+        alpha, accepted = 1.0, False
+        for _ in range(10):
+            q_new, s_new = step(q, scales, alpha * delta)
+            r_new, _ = problem.evaluate(q_new, s_new, jacobian=False)
+            new_merit = merit(r_new)
+            if np.isfinite(new_merit) and new_merit < current:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            break
+        decrease = current - new_merit
+        q, scales, current = q_new, s_new, new_merit
+        r, jac = problem.evaluate(q, scales)
+        if decrease <= 1e-12 * current or alpha * np.max(np.abs(delta)) < 1e-10:
+            break
+        # Converged enough: constraints far inside tolerance, the stance tier no longer improving.
+        if np.max(np.abs(r[:nc])) < _CONSTRAINT_DONE and decrease <= _STANCE_DONE * current:
+            break
+    cost = 0.5 * float(r @ r)
+    x = unpack(q, scales)
+    limits = [
+        f"{problem.joint_names[i]} at {'lower' if x[i] - lower[i] <= 1e-9 else 'upper'} limit "
+        f"{math.degrees(lower[i] if x[i] - lower[i] <= 1e-9 else upper[i]):.0f} deg"
+        for i in range(6, nv)
+        if x[i] - lower[i] <= 1e-9 or upper[i] - x[i] <= 1e-9
+    ]
+    limits += [
+        f"scale {group} at bound {scales[_GROUPS.index(group)]:.3f}"
+        for group in free
+        if not lo_s + 1e-9 < scales[_GROUPS.index(group)] < hi_s - 1e-9
+    ]
+    solved = pedestrian.with_scale_factors(dict(zip(_GROUPS, scales.tolist(), strict=True)))
+    result = PostureResult.build(
+        targets,
+        solved,
+        q,
+        tolerance_mm=options.tolerance_mm,
+        tolerance_deg=options.tolerance_deg,
+        iterations=iterations,
+        wall_time_s=time.perf_counter() - start,
+        cost=cost,
+        active_limits=tuple(limits),
+    )
+    missed = tuple(res for res in result.residuals if not res.ok)
+    if missed:
+        extra = f"; binding: {', '.join(limits)}" if limits else ""
+        if fixed:
+            extra += f"; fixed scale factors {fixed}"
+        raise TargetsNotMetError(
+            shortfall_message(targets, missed, extra),
+            targets,
+            {res.name: (res.requested, res.achieved, res.residual) for res in missed},
+            result,
+        )
+    return result

@@ -1,0 +1,223 @@
+"""Posture targets: one row of the posture table (procedure section 3), or a user's own row.
+
+A row holds up to 13 targets (:data:`TARGET_COLUMNS`): lengths in mm and angles in degrees at the edge (the
+CSV columns), SI (m, rad) inside :class:`PostureTargets`. The embedded table ``data/postures.csv`` is the
+transcription of Table AVI of Klug et al. (IRCOBI 2017, IRC-17-64): THUMS postures 1-11, GHBMC postures 1-3.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib.resources import files
+from pathlib import Path
+from types import MappingProxyType
+
+from pedcert.posture.errors import PostureInputError
+
+__all__ = [
+    "LENGTH_TARGETS",
+    "TARGET_COLUMNS",
+    "PostureTargets",
+    "posture_table",
+    "posture_targets",
+    "read_targets_csv",
+]
+
+#: Every target column of the posture table, in the table's order.
+TARGET_COLUMNS: tuple[str, ...] = (
+    "P",
+    "AC_z",
+    "K",
+    "M",
+    "G",
+    "H",
+    "PR_x",
+    "T",
+    "U",
+    "V",
+    "W",
+    "HC_x",
+    "HC_z",
+)
+#: The targets that are lengths (mm in the table); the others are angles (deg).
+LENGTH_TARGETS: frozenset[str] = frozenset({"P", "AC_z", "PR_x", "HC_x", "HC_z"})
+
+
+def _to_si(name: str, value: float) -> float:
+    return value / 1000.0 if name in LENGTH_TARGETS else math.radians(value)
+
+
+def _to_edge(name: str, value: float) -> float:
+    return value * 1000.0 if name in LENGTH_TARGETS else math.degrees(value)
+
+
+@dataclass(frozen=True)
+class PostureTargets:
+    """The targets of one posture.
+
+    Attributes
+    ----------
+    values : Mapping[str, float]
+        Target values in SI: lengths [m], angles [rad], by column name of :data:`TARGET_COLUMNS`.
+    model : str
+        Human body model the row was measured on ("THUMS", "GHBMC", or a user's label).
+    posture_id : int | None
+        Posture number in its table, None for a row without one.
+    source : str
+        Where the row came from (the embedded table or a file path).
+    """
+
+    values: Mapping[str, float]
+    model: str = "custom"
+    posture_id: int | None = None
+    source: str = ""
+    _frozen: Mapping[str, float] = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        values = {}
+        for name, value in self.values.items():
+            if name not in TARGET_COLUMNS:
+                raise PostureInputError(
+                    f"unknown posture target {name!r}; the targets are {list(TARGET_COLUMNS)}"
+                )
+            value = float(value)
+            if not math.isfinite(value):
+                raise PostureInputError(f"posture target {name} is {value!r}; give a finite number")
+            values[name] = value
+        if not values:
+            raise PostureInputError(f"no posture targets given; give some of {list(TARGET_COLUMNS)}")
+        object.__setattr__(self, "values", MappingProxyType(values))
+
+    @classmethod
+    def from_edge_units(
+        cls,
+        values_mm_deg: Mapping[str, float],
+        model: str = "custom",
+        posture_id: int | None = None,
+        source: str = "",
+    ) -> PostureTargets:
+        """Build from values in the table's units: lengths [mm], angles [deg]."""
+        for name in values_mm_deg:
+            if name not in TARGET_COLUMNS:
+                raise PostureInputError(
+                    f"unknown posture target {name!r}; the targets are {list(TARGET_COLUMNS)}"
+                )
+        return cls({n: _to_si(n, float(v)) for n, v in values_mm_deg.items()}, model, posture_id, source)
+
+    def edge_values(self) -> dict[str, float]:
+        """Target values in the table's units: lengths [mm], angles [deg]."""
+        return {name: _to_edge(name, value) for name, value in self.values.items()}
+
+    @property
+    def label(self) -> str:
+        """Short name, e.g. ``THUMS posture 3``."""
+        return f"{self.model} posture {self.posture_id}" if self.posture_id is not None else self.model
+
+    def with_values(self, **values_mm_deg: float) -> PostureTargets:
+        """Return a copy with some targets replaced, in the table's units (lengths [mm], angles [deg])."""
+        merged = self.edge_values() | values_mm_deg
+        return PostureTargets.from_edge_units(merged, self.model, self.posture_id, self.source)
+
+
+def _parse(text: str, source: str, require_all: bool) -> tuple[PostureTargets, ...]:
+    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise PostureInputError(
+            f"{source}: no rows; expected a header with the columns {list(TARGET_COLUMNS)}"
+        )
+    reader = csv.DictReader(io.StringIO("\n".join(lines)))
+    header = [name.strip() for name in reader.fieldnames or []]
+    reader.fieldnames = header
+    missing = [name for name in TARGET_COLUMNS if name not in header]
+    if missing and require_all:
+        raise PostureInputError(
+            f"{source}: missing target column(s) {missing}; a posture table needs the columns "
+            f"{list(TARGET_COLUMNS)} (lengths in mm, angles in deg)"
+        )
+    present = [name for name in TARGET_COLUMNS if name in header]
+    if not present:
+        raise PostureInputError(
+            f"{source}: none of the target columns {list(TARGET_COLUMNS)} in header {header}"
+        )
+    rows = []
+    for number, row in enumerate(reader, start=2):
+        values = {}
+        for name in present:
+            cell = (row.get(name) or "").strip()
+            try:
+                values[name] = float(cell)
+            except ValueError:
+                raise PostureInputError(
+                    f"{source}: row {number}, column {name}: {cell!r} is not a number "
+                    f"({'mm' if name in LENGTH_TARGETS else 'deg'})"
+                ) from None
+        model = (row.get("model") or "custom").strip()
+        posture = (row.get("posture") or "").strip()
+        try:
+            posture_id = int(posture) if posture else None
+        except ValueError:
+            raise PostureInputError(
+                f"{source}: row {number}: posture {posture!r} is not an integer"
+            ) from None
+        rows.append(PostureTargets.from_edge_units(values, model, posture_id, source))
+    return tuple(rows)
+
+
+def posture_table() -> tuple[PostureTargets, ...]:
+    """Every row of the embedded posture table (THUMS 1-11, GHBMC 1-3)."""
+    text = files("pedcert.posture").joinpath("data/postures.csv").read_text(encoding="utf-8")
+    return _parse(text, "embedded posture table", require_all=True)
+
+
+def posture_targets(model: str = "THUMS", posture_id: int = 3) -> PostureTargets:
+    """One row of the embedded posture table.
+
+    Parameters
+    ----------
+    model : str
+        "THUMS" (postures 1-11) or "GHBMC" (postures 1-3); case-insensitive.
+    posture_id : int
+        Posture number; 3 is the reference posture.
+
+    Raises
+    ------
+    PostureInputError
+        For a model or posture not in the table (the message lists what is).
+    """
+    table = posture_table()
+    models = sorted({row.model for row in table})
+    rows = [row for row in table if row.model.upper() == str(model).upper()]
+    if not rows:
+        raise PostureInputError(f"model {model!r} is not in the posture table; choose one of {models}")
+    ids = [row.posture_id for row in rows]
+    for row in rows:
+        if row.posture_id == posture_id:
+            return row
+    raise PostureInputError(
+        f"posture {posture_id!r} is not in the table for {rows[0].model}; available ids are "
+        f"{min(ids)} to {max(ids)}"  # type: ignore[type-var]
+    )
+
+
+def read_targets_csv(path: str | os.PathLike[str], require_all: bool = True) -> tuple[PostureTargets, ...]:
+    """Read a user's posture table with the columns of the embedded one (lengths in mm, angles in deg).
+
+    Optional columns ``model`` and ``posture`` label the rows. Lines starting with ``#`` are comments. With
+    ``require_all=False`` a table may give a subset of the targets (the others are then free).
+
+    Raises
+    ------
+    PostureInputError
+        For a missing file, a missing column (named) or a cell that is not a number (row and column named).
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as error:
+        raise PostureInputError(f"cannot read posture targets {source!r}: {error.strerror}") from None
+    return _parse(text, source, require_all)
