@@ -1,0 +1,606 @@
+r"""Calibration of a GV region's foam and interface parameters to stiffness corridors with CasADi and IPOPT.
+
+Problem (one region, one or more load cases, for example bumper_CL and bumper_BC together):
+
+- variables: :math:`x = (\ln T_1, \ln T_2, \ln T_3, E_1, E_2, \ln TH, AB)` (``FREE_PARAMETERS``; OF is the
+  region's geometry and stays fixed) and one slack :math:`s_i \ge 0` per corridor grid point;
+- objective: :math:`\frac{1}{N}\sum_i \big((F_i(x) - \tilde F_i)/P_c\big)^2 + \frac{W}{N}\sum_i s_i^2`,
+  the least-squares distance to the medians :math:`\tilde F_i` of the loading and unloading branches,
+  each load case scaled by its median peak force :math:`P_c`, plus the heavy slack penalty ``SLACK_WEIGHT``;
+- soft corridor: :math:`\underline F_i - s_i P_c \le F_i(x) \le \overline F_i + s_i P_c`;
+- a light regularization towards the pre-fit (``REGULARIZATION``) for directions the data do not fix;
+- bounds on every variable (``BOUNDS``) and the ordering :math:`E_2 - E_1 \ge` ``MIN_STRAIN_GAP``.
+
+:math:`F_i` is the layer model (the cached CasADi Function ``gv_layer_force``), loading branch on loading
+points and, on unloading points, unloading from where the covering vehicles turned (``Band.turn``).
+The first start is the convex pre-fit (:mod:`pedcert.corridors.prefit`); a few deterministic restarts
+(strains shifted down and up, then the template set itself) guard against local minima; the best
+solution is kept. The NLP is built once per problem size and cached; the data are its parameters.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from functools import cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from pedcert.atomic import write_text
+from pedcert.corridors.corridor import Corridor
+from pedcert.corridors.errors import CorridorInputError, FitError
+from pedcert.corridors.impactor import Impactor
+from pedcert.corridors.layer_model import (
+    DEFAULT_IMPACTOR,
+    _branch_functions,
+    layer_config,
+    layer_force,
+    layer_force_function,
+)
+from pedcert.corridors.parameters import (
+    PARAMETER_NAMES,
+    PARAMETER_UNITS,
+    REGION_LOAD_CASES,
+    REGIONS,
+    FoamParameters,
+    published_parameters,
+    region_of_load_case,
+)
+from pedcert.corridors.prefit import prefit
+
+__all__ = [
+    "BOUNDS",
+    "FREE_PARAMETERS",
+    "FitProblem",
+    "FitResult",
+    "LoadCaseFit",
+    "evaluate_fit",
+    "fit_region",
+    "load_fit",
+]
+
+#: Parameters the fit adjusts, in the order of the variable vector (stiffnesses and TH in log).
+FREE_PARAMETERS: tuple[str, ...] = ("t1", "t2", "t3", "e1", "e2", "thickness", "absorption")
+#: Bounds of the free parameters (SI).
+BOUNDS: dict[str, tuple[float, float]] = {
+    "t1": (1e-9, 1e9),
+    "t2": (1e-9, 1e9),
+    "t3": (1e-9, 1e9),
+    "e1": (1e-4, 0.9),
+    "e2": (0.02, 0.98),
+    "thickness": (0.3e-3, 6e-3),
+    "absorption": (0.5, 0.995),
+}
+_LOG = ("t1", "t2", "t3", "thickness")
+#: Smallest allowed E2 - E1 [-].
+MIN_STRAIN_GAP = 0.02
+#: Weight of a light pull of the variables towards the pre-fit: it fixes the directions the data do not
+#: determine (a stiffness beyond the deflections reached, T2 of a plateau) without moving the others.
+REGULARIZATION = 1e-4
+#: Weight of the squared slacks of the soft corridor constraints.
+SLACK_WEIGHT = 1e3
+_IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "print_time": False,
+    "ipopt.max_iter": 150,
+    "ipopt.tol": 1e-6,
+    "ipopt.acceptable_tol": 1e-4,
+    "ipopt.acceptable_iter": 5,
+}
+_BLOCK = 16  # problem sizes are rounded up to a multiple of this, so few NLPs are ever built
+
+
+def _to_variables(params: FoamParameters) -> np.ndarray:
+    values = []
+    for name in FREE_PARAMETERS:
+        low, high = BOUNDS[name]
+        value = min(max(getattr(params, name), low), high)
+        values.append(math.log(value) if name in _LOG else value)
+    return np.array(values)
+
+
+def _from_variables(x: np.ndarray, template: FoamParameters) -> FoamParameters:
+    values = {
+        name: float(math.exp(v) if name in _LOG else v) for name, v in zip(FREE_PARAMETERS, x, strict=True)
+    }
+    return replace(template, **values)
+
+
+def _theta_expression(x: ca.MX | ca.SX, offset: ca.MX | ca.SX) -> ca.MX | ca.SX:
+    parts = {name: (ca.exp(x[i]) if name in _LOG else x[i]) for i, name in enumerate(FREE_PARAMETERS)}
+    parts["offset"] = offset
+    return ca.vertcat(*(parts[name] for name in PARAMETER_NAMES))
+
+
+@dataclass(frozen=True)
+class FitProblem:
+    """The calibration NLP of one problem size: CasADi Functions and the IPOPT solver, built once.
+
+    Attributes
+    ----------
+    size
+        Number of grid points the problem holds (data are padded with zero-weight points).
+    n_load
+        The first ``n_load`` points are loading points (the loading branch only), the rest unloading.
+    solver
+        The IPOPT ``nlpsol`` (variables: free parameters then slacks; parameters: the data).
+    objective
+        ``fit_objective(x, s, data) -> J``, the objective alone (named CasADi Function).
+    gradient
+        ``fit_objective_gradient(x, s, data) -> (dJ/dx, dJ/ds)``.
+    forces
+        ``fit_forces(x, data) -> F`` [N], the model at every grid point.
+    """
+
+    size: int
+    n_load: int
+    solver: ca.Function
+    objective: ca.Function
+    gradient: ca.Function
+    forces: ca.Function
+
+    #: Rows of the data matrix: deflection, max deflection, median, lower, upper, scale, weight.
+    DATA_ROWS = 7
+
+
+def _forces_expression(x: ca.SX, data: ca.SX, fixed: ca.SX, n_load: int) -> ca.SX:
+    """Model forces at every grid point: loading function on the first ``n_load``, full model after."""
+    theta = _theta_expression(x, fixed[0])
+    config = fixed[1:5]
+    size = data.shape[1]
+    loading = _branch_functions()["loading"]
+    full = layer_force_function()
+    forces = [loading(data[0, i], theta, config) for i in range(n_load)]
+    forces += [full(data[0, i], data[1, i], theta, config) for i in range(n_load, size)]
+    return ca.horzcat(*forces)
+
+
+@cache
+def fit_problem(n_load: int, n_unload: int) -> FitProblem:
+    """Return the cached :class:`FitProblem` for ``n_load`` loading and ``n_unload`` unloading points.
+
+    IPOPT gets a Gauss-Newton Hessian of the Lagrangian (the least-squares terms' first-order part, the
+    constraints' curvature left out): positive semi-definite, cheap, and exact at a zero-residual solution.
+    """
+    size = n_load + n_unload
+    n_x = len(FREE_PARAMETERS)
+    x, s = ca.SX.sym("x", n_x), ca.SX.sym("s", size)
+    data = ca.SX.sym("data", FitProblem.DATA_ROWS, size)
+    fixed = ca.SX.sym("fixed", 5 + n_x)  # offset, the layer configuration, the reference variables
+    forces = _forces_expression(x, data, fixed, n_load)
+    reference = fixed[5:]
+    median, lower, upper, scale, weight = (data[i, :] for i in range(2, FitProblem.DATA_ROWS))
+    slack_weight = SLACK_WEIGHT * (weight + 1e-9)
+    residual = (forces - median) / scale
+    regular = REGULARIZATION * ca.sumsqr(x - reference)
+    objective = ca.sum2(weight * residual**2) + ca.sum2(slack_weight * s.T**2) + regular
+    corridor = ca.vertcat((forces - upper) / scale - s.T, (lower - forces) / scale - s.T)
+    order = x[FREE_PARAMETERS.index("e2")] - x[FREE_PARAMETERS.index("e1")]
+    g = ca.vertcat(ca.vec(corridor.T), order)
+    parameters = ca.vertcat(ca.vec(data), fixed)
+    variables = ca.vertcat(x, s)
+    jacobian = ca.jacobian((residual * ca.sqrt(weight)).T, x)
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.shape[0])
+    hessian = ca.blockcat(
+        [
+            [2.0 * jacobian.T @ jacobian + 2.0 * REGULARIZATION * ca.SX.eye(n_x), ca.SX(n_x, size)],
+            [ca.SX(size, n_x), ca.diag(2.0 * slack_weight.T)],
+        ]
+    )
+    hess_lag = ca.Function(
+        "gv_fit_gauss_newton_hessian",
+        [variables, parameters, lam_f, lam_g],
+        [ca.triu(lam_f * hessian)],
+        ["x", "p", "lam_f", "lam_g"],
+        ["triu_hess_gamma_x_x"],
+    )
+    nlp = {"x": variables, "f": objective, "g": g, "p": parameters}
+    solver = ca.nlpsol(f"gv_fit_{n_load}_{n_unload}", "ipopt", nlp, _IPOPT_OPTIONS | {"hess_lag": hess_lag})
+    return FitProblem(
+        size=size,
+        n_load=n_load,
+        solver=solver,
+        objective=ca.Function(
+            "fit_objective", [x, s, data, fixed], [objective], ["x", "s", "data", "fixed"], ["objective"]
+        ),
+        gradient=ca.Function(
+            "fit_objective_gradient",
+            [x, s, data, fixed],
+            [ca.gradient(objective, x), ca.gradient(objective, s)],
+            ["x", "s", "data", "fixed"],
+            ["grad_x", "grad_s"],
+        ),
+        forces=ca.Function("fit_forces", [x, data, fixed], [forces], ["x", "data", "fixed"], ["force"]),
+    )
+
+
+@dataclass(frozen=True)
+class LoadCaseFit:
+    """Quality of a fitted parameter set at one load case (errors on the corridor grid, both branches).
+
+    Attributes
+    ----------
+    load_case
+        The load case.
+    rms_error, max_error
+        RMS and largest absolute difference to the median [N].
+    peak_median_force
+        Largest median force of the loading branch [N].
+    inside_fraction
+        Fraction of grid points where the model lies inside the corridor [-].
+    worst_violation
+        Largest distance outside the corridor [N].
+    points
+        Number of grid points.
+    """
+
+    load_case: str
+    rms_error: float
+    max_error: float
+    peak_median_force: float
+    inside_fraction: float
+    worst_violation: float
+    points: int
+
+    @property
+    def rms_relative(self) -> float:
+        """RMS error relative to the median's peak force [-]."""
+        return self.rms_error / self.peak_median_force
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A calibrated GV parameter set and how well it fits.
+
+    Attributes
+    ----------
+    region
+        The GV region.
+    parameters
+        The fitted parameters (SI; :meth:`FoamParameters.to_lsdyna_units` for LS-DYNA).
+    load_cases
+        Per load case quality (:class:`LoadCaseFit`).
+    rms_error, max_error
+        Over all grid points: RMS and largest difference to the medians [N].
+    inside_fraction
+        Fraction of all grid points inside the corridors [-].
+    worst_violation
+        Largest distance outside a corridor [N].
+    status
+        IPOPT return status of the best start.
+    success
+        Whether IPOPT reported success for it.
+    iterations
+        IPOPT iterations summed over all starts.
+    wall_time
+        Wall time of the whole fit (pre-fit, all starts) [s].
+    objective
+        Final objective value [-].
+    starts
+        Number of IPOPT starts.
+    """
+
+    region: str
+    parameters: FoamParameters
+    load_cases: tuple[LoadCaseFit, ...]
+    rms_error: float
+    max_error: float
+    inside_fraction: float
+    worst_violation: float
+    status: str
+    success: bool
+    iterations: int
+    wall_time: float
+    objective: float
+    starts: int
+
+    @property
+    def rms_relative(self) -> float:
+        """Largest per-load-case RMS error relative to that load case's median peak force [-]."""
+        return max(case.rms_relative for case in self.load_cases)
+
+    def table(self) -> str:
+        """Return a plain-text table of the parameters (SI and LS-DYNA units) and the fit quality."""
+        dyna = self.parameters.to_lsdyna_units()
+        dyna_units = {
+            "RO": "kg/mm^3",
+            "TH": "mm",
+            "T1": "GPa",
+            "T2": "GPa",
+            "T3": "GPa",
+            "E1": "-",
+            "E2": "-",
+            "AB": "-",
+            "OF": "mm",
+        }
+        names = {
+            "RO": "density",
+            "TH": "thickness",
+            "T1": "t1",
+            "T2": "t2",
+            "T3": "t3",
+            "E1": "e1",
+            "E2": "e2",
+            "AB": "absorption",
+            "OF": "offset",
+        }
+        lines = [
+            f"GV {self.region}: {self.status} ({self.iterations} IPOPT iterations, {self.starts} starts, "
+            f"{self.wall_time:.2f} s)",
+            f"{'':4}{'SI':>24}{'LS-DYNA (kg, mm, ms, GPa)':>30}",
+        ]
+        for abbr, name in names.items():
+            si = getattr(self.parameters, name)
+            lines.append(
+                f"{abbr:4}{si:>14.5g} {PARAMETER_UNITS[name]:<9}{dyna[abbr]:>20.5g} {dyna_units[abbr]}"
+            )
+        lines.append(
+            f"{'load case':12}{'RMS kN':>9}{'max kN':>9}{'RMS/peak':>10}{'inside':>8}{'worst kN':>10}"
+        )
+        for c in self.load_cases:
+            lines.append(
+                f"{c.load_case:12}{c.rms_error * 1e-3:>9.3f}{c.max_error * 1e-3:>9.3f}{c.rms_relative:>9.1%}"
+                f"{c.inside_fraction:>8.0%}{c.worst_violation * 1e-3:>10.3f}"
+            )
+        lines.append(
+            f"{'all':12}{self.rms_error * 1e-3:>9.3f}{self.max_error * 1e-3:>9.3f}{self.rms_relative:>9.1%}"
+            f"{self.inside_fraction:>8.0%}{self.worst_violation * 1e-3:>10.3f}"
+        )
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, object]:
+        """Return a JSON-able dict (SI values; the parameters also in LS-DYNA units)."""
+        return {
+            "format": "pedcert.corridors.FitResult/1",
+            "region": self.region,
+            "parameters_si": self.parameters.to_dict(),
+            "parameters_lsdyna_kg_mm_ms_GPa": self.parameters.to_lsdyna_units(),
+            "load_cases": [vars(c) | {"rms_relative": c.rms_relative} for c in self.load_cases],
+            "rms_error_N": self.rms_error,
+            "max_error_N": self.max_error,
+            "inside_fraction": self.inside_fraction,
+            "worst_violation_N": self.worst_violation,
+            "status": self.status,
+            "success": self.success,
+            "iterations": self.iterations,
+            "wall_time_s": self.wall_time,
+            "objective": self.objective,
+            "starts": self.starts,
+        }
+
+    def save_json(self, path: str | Path) -> Path:
+        """Write the result as JSON, atomically, and return the path."""
+        return write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
+
+
+def load_fit(path: str | Path) -> FitResult:
+    """Read a :class:`FitResult` written by :meth:`FitResult.save_json`."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("format") != "pedcert.corridors.FitResult/1":
+            raise KeyError("format")
+        cases = tuple(
+            LoadCaseFit(**{k: v for k, v in case.items() if k != "rms_relative"})
+            for case in data["load_cases"]
+        )
+        return FitResult(
+            region=data["region"],
+            parameters=FoamParameters(**data["parameters_si"]),
+            load_cases=cases,
+            rms_error=data["rms_error_N"],
+            max_error=data["max_error_N"],
+            inside_fraction=data["inside_fraction"],
+            worst_violation=data["worst_violation_N"],
+            status=data["status"],
+            success=data["success"],
+            iterations=data["iterations"],
+            wall_time=data["wall_time_s"],
+            objective=data["objective"],
+            starts=data["starts"],
+        )
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise CorridorInputError(
+            "not a readable pedcert fit file",
+            value=f"{type(error).__name__}: {error}",
+            fix="write it with 'pedcert corridors fit ... -o fit.json' or FitResult.save_json()",
+            file=path,
+        ) from None
+
+
+def _points(corridor: Corridor) -> tuple[np.ndarray, ...]:
+    """Grid points of both branches: deflection, max deflection, median, lower, upper [m, N]."""
+    load, unload = corridor.loading, corridor.unloading
+    d = np.concatenate([load.deflection, unload.deflection])
+    d_max = np.concatenate([np.zeros(load.deflection.size), unload.turn])
+    return (
+        d,
+        d_max,
+        np.concatenate([load.median, unload.median]),
+        np.concatenate([load.lower, unload.lower]),
+        np.concatenate([load.upper, unload.upper]),
+    )
+
+
+def evaluate_fit(
+    params: FoamParameters, corridors: Sequence[Corridor], impactor: Impactor = DEFAULT_IMPACTOR
+) -> tuple[LoadCaseFit, ...]:
+    """Return the per load case quality of ``params`` against ``corridors`` (end stop included)."""
+    out = []
+    for corridor in corridors:
+        d, d_max, median, lower, upper = _points(corridor)
+        force = np.atleast_1d(layer_force(params, d, d_max, impactor))
+        error = force - median
+        tolerance = 1e-6 * corridor.peak_median_force
+        excess = np.maximum(force - upper, lower - force)
+        out.append(
+            LoadCaseFit(
+                load_case=corridor.load_case,
+                rms_error=float(np.sqrt(np.mean(error**2))),
+                max_error=float(np.max(np.abs(error))),
+                peak_median_force=corridor.peak_median_force,
+                inside_fraction=float(np.mean(excess <= tolerance)),
+                worst_violation=float(max(np.max(excess), 0.0)),
+                points=int(d.size),
+            )
+        )
+    return tuple(out)
+
+
+def _data_blocks(corridors: Sequence[Corridor]) -> tuple[np.ndarray, np.ndarray]:
+    """Return the data of the loading and of the unloading points (rows: see FitProblem.DATA_ROWS)."""
+    total = sum(c.loading.deflection.size + c.unloading.deflection.size for c in corridors)
+    blocks: dict[str, list[np.ndarray]] = {"loading": [], "unloading": []}
+    for corridor in corridors:
+        scale = max(corridor.peak_median_force, 1.0)
+        for name, band in (("loading", corridor.loading), ("unloading", corridor.unloading)):
+            n = band.deflection.size
+            d_max = np.zeros(n) if name == "loading" else band.turn
+            blocks[name].append(
+                np.vstack(
+                    [
+                        band.deflection,
+                        d_max,
+                        band.median,
+                        band.lower,
+                        band.upper,
+                        np.full(n, scale),
+                        np.full(n, 1.0 / total),
+                    ]
+                )
+            )
+    return tuple(np.hstack(blocks[name]) for name in ("loading", "unloading"))
+
+
+def _padded(block: np.ndarray, size: int) -> np.ndarray:
+    padding = np.tile(
+        np.array([[0.01], [0.0], [0.0], [-1e12], [1e12], [1.0], [0.0]]), (1, size - block.shape[1])
+    )
+    return np.hstack([block, padding])
+
+
+def fit_region(
+    region: str,
+    corridors: Sequence[Corridor] | dict[str, Corridor],
+    *,
+    template: FoamParameters | None = None,
+    impactor: Impactor = DEFAULT_IMPACTOR,
+    restarts: int = 2,
+    load_cases: Sequence[str] | None = None,
+) -> FitResult:
+    """Fit the foam and interface parameters of ``region`` to its corridors with IPOPT.
+
+    Parameters
+    ----------
+    region
+        One of :data:`pedcert.corridors.REGIONS`.
+    corridors
+        Corridors to fit together (a sequence, or the dict of :func:`build_corridors`, from which the
+        region's load cases, :data:`REGION_LOAD_CASES`, or ``load_cases`` are taken).
+    template
+        Parameter set giving the offset OF, the density and the pre-fit's indenter radius (default: the
+        published set of the region).
+    impactor
+        The impactor of the corridors' tests.
+    restarts
+        Number of deterministic restarts after the pre-fit start (0 to 3: strains shifted down, up, then
+        the template set).
+    load_cases
+        Load cases to take from a corridors dict (default: the region's).
+
+    Returns
+    -------
+    FitResult
+        The best solution over all starts, with its quality on the corridor grid.
+    """
+    start_time = time.perf_counter()
+    if region not in REGIONS:
+        raise CorridorInputError("unknown GV region", value=region, fix=f"use one of {', '.join(REGIONS)}")
+    if isinstance(corridors, dict):
+        wanted = tuple(load_cases) if load_cases else REGION_LOAD_CASES[region]
+        missing = [case for case in wanted if case not in corridors]
+        if not wanted or missing:
+            raise CorridorInputError(
+                f"no corridor of the load case(s) to fit the {region} to",
+                value=missing or list(wanted),
+                fix=f"give curves of {', '.join(wanted) or 'some load case'} (or choose --load-cases)",
+            )
+        selected = [corridors[case] for case in wanted]
+    else:
+        selected = list(corridors)
+    if not selected:
+        raise CorridorInputError("no corridors to fit", value=[], fix="pass at least one corridor")
+    for corridor in selected:
+        if region_of_load_case(corridor.load_case) != region and template is None:
+            pass  # fitting a region to another region's load case is allowed (e.g. the grill)
+    template = template or published_parameters(region)
+    if template.region != region:
+        template = replace(template, region=region)
+    load_block, unload_block = _data_blocks(selected)
+    n_load = _BLOCK * math.ceil(load_block.shape[1] / _BLOCK)
+    n_unload = _BLOCK // 2 * math.ceil(unload_block.shape[1] / (_BLOCK // 2))
+    problem = fit_problem(n_load, n_unload)
+    size = problem.size
+    data = np.hstack([_padded(load_block, n_load), _padded(unload_block, n_unload)])
+    first = prefit(selected, template, impactor).parameters
+    starts = [_to_variables(first)]
+    fixed = np.concatenate([[template.offset], layer_config(region, impactor, True), starts[0]])
+    parameters = np.concatenate([data.T.ravel(), fixed])  # ca.vec is column-major
+    for factor_e1, factor_e2 in ((0.85, 0.95), (1.15, 1.05))[: max(0, min(restarts, 2))]:
+        e1 = min(first.e1 * factor_e1, BOUNDS["e1"][1])
+        e2 = min(max(first.e2 * factor_e2, e1 + 2 * MIN_STRAIN_GAP), BOUNDS["e2"][1])
+        starts.append(_to_variables(replace(first, e1=e1, e2=e2)))
+    if restarts >= 3:
+        starts.append(_to_variables(template))
+    lbx = np.concatenate([[_bound(name, 0) for name in FREE_PARAMETERS], np.zeros(size)])
+    ubx = np.concatenate([[_bound(name, 1) for name in FREE_PARAMETERS], np.full(size, np.inf)])
+    lbg = np.concatenate([np.full(2 * size, -np.inf), [MIN_STRAIN_GAP]])
+    ubg = np.concatenate([np.zeros(2 * size), [np.inf]])
+    best, iterations = None, 0
+    for x0 in starts:
+        slack0 = np.zeros(size)
+        solution = problem.solver(
+            x0=np.concatenate([x0, slack0]), p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
+        )
+        stats = problem.solver.stats()
+        iterations += int(stats.get("iter_count", 0))
+        value = float(solution["f"])
+        if math.isfinite(value) and (best is None or value < best[0]):
+            best = (value, np.array(solution["x"]).ravel(), stats)
+    if best is None:
+        raise FitError(
+            f"IPOPT found no finite solution for the {region} from {len(starts)} starts; "
+            "fix: check the corridors (units mm and kN) and the template parameters",
+            stats=problem.solver.stats(),
+        )
+    value, x, stats = best
+    params = _from_variables(x[: len(FREE_PARAMETERS)], template)
+    cases = evaluate_fit(params, selected, impactor)
+    errors = np.concatenate([[c.rms_error**2 * c.points] for c in cases])
+    points = sum(c.points for c in cases)
+    return FitResult(
+        region=region,
+        parameters=params,
+        load_cases=cases,
+        rms_error=float(np.sqrt(errors.sum() / points)),
+        max_error=max(c.max_error for c in cases),
+        inside_fraction=sum(c.inside_fraction * c.points for c in cases) / points,
+        worst_violation=max(c.worst_violation for c in cases),
+        status=str(stats.get("return_status", "unknown")),
+        success=bool(stats.get("success", False)),
+        iterations=iterations,
+        wall_time=time.perf_counter() - start_time,
+        objective=value,
+        starts=len(starts),
+    )
+
+
+def _bound(name: str, side: int) -> float:
+    value = BOUNDS[name][side]
+    return math.log(value) if name in _LOG else value

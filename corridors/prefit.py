@@ -1,0 +1,145 @@
+r"""Convex pre-fit of the foam stress-strain law to median loading curves (cvxpy), the start of the IPOPT fit.
+
+For a fixed effective indenter radius the layer model's foam force is linear in the slopes of the
+stress-strain law (see :mod:`pedcert.corridors.layer_model`): with candidate kinks at strains
+:math:`c_j` on a grid, :math:`F(d) = \sum_j \Delta_j \, (L/OF)\, A(d - c_j OF)`, where :math:`\Delta_j`
+is the change of slope at :math:`c_j`. Least squares on the medians with every cumulative slope
+:math:`\sum_{c_j \le \varepsilon} \Delta_j \ge 0` (a non-decreasing stress, i.e. a monotone
+piecewise-linear law) is a convex quadratic program, solved with cvxpy. The three-slope law closest to
+the many-knot result (a small exhaustive search over E1 < E2 on the knot grid) gives the initial T1, T2,
+T3, E1, E2.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from functools import cache
+
+import casadi as ca
+import cvxpy as cp
+import numpy as np
+
+from pedcert.corridors.corridor import Corridor
+from pedcert.corridors.errors import FitError
+from pedcert.corridors.impactor import Impactor
+from pedcert.corridors.layer_model import (
+    DEFAULT_IMPACTOR,
+    PLATE_RADIUS,
+    _segment_area,
+    _spreading,
+    _unpack,
+    layer_config,
+)
+from pedcert.corridors.parameters import PARAMETER_NAMES, FoamParameters
+
+__all__ = ["PrefitResult", "prefit"]
+
+#: Candidate kink strains of the many-knot law [-].
+KNOT_STRAINS = np.linspace(0.0, 0.95, 39)
+
+
+@dataclass(frozen=True)
+class PrefitResult:
+    """Result of the convex pre-fit.
+
+    Attributes
+    ----------
+    parameters
+        The start parameter set (T1, T2, T3, E1, E2 from the pre-fit, the rest from the template) [SI].
+    knot_strains
+        Kink strains of the many-knot law [-].
+    knot_stress
+        Stress of the many-knot law at the knots [Pa].
+    status
+        cvxpy status.
+    """
+
+    parameters: FoamParameters
+    knot_strains: np.ndarray
+    knot_stress: np.ndarray
+    status: str
+
+
+@cache
+def _basis_function() -> ca.Function:
+    theta, config = ca.SX.sym("theta", len(PARAMETER_NAMES)), ca.SX.sym("config", 4)
+    d, c = ca.SX.sym("deflection"), ca.SX.sym("kink")
+    p = _unpack(theta, config)
+    _, radius = _spreading(p)
+    value = p["length"] / p["offset"] * _segment_area(d - c * p["offset"], radius)
+    return ca.Function(
+        "gv_prefit_basis",
+        [d, c, theta, config],
+        [value],
+        ["deflection", "kink", "theta", "config"],
+        ["force_per_slope"],
+    )
+
+
+def prefit(
+    corridors: Sequence[Corridor], template: FoamParameters, impactor: Impactor = DEFAULT_IMPACTOR
+) -> PrefitResult:
+    """Fit a monotone piecewise-linear stress-strain law to the corridors' loading medians (cvxpy)."""
+    basis_function = _basis_function()
+    theta, config = template.as_vector(), layer_config(template.region, impactor, False)
+    rows, targets, weights = [], [], []
+    for corridor in corridors:
+        d = corridor.loading.deflection
+        grid_d = np.repeat(d, KNOT_STRAINS.size)
+        grid_c = np.tile(KNOT_STRAINS, d.size)
+        values = np.array(basis_function(grid_d[None, :], grid_c[None, :], theta, config)).reshape(d.size, -1)
+        rows.append(values)
+        targets.append(corridor.loading.median)
+        weights.append(np.full(d.size, 1.0 / max(corridor.peak_median_force, 1.0)))
+    basis, target, weight = np.vstack(rows), np.concatenate(targets), np.concatenate(weights)
+    # Shell bending adds a linear term independent of the foam: subtract it from the target.
+    shell = 16.0 * np.pi * config[2] * template.thickness**3 / 12.0 / PLATE_RADIUS**2
+    target = target - shell * np.concatenate([c.loading.deflection for c in corridors])
+    scale = float(np.abs(target).max() / max(np.abs(basis).max(), 1e-300))  # [Pa] per unit of the variable
+    delta = cp.Variable(KNOT_STRAINS.size)
+    residual = cp.multiply(weight, (basis * scale) @ delta - target)
+    # A light ridge keeps knots the data does not reach at zero slope change (a unique solution).
+    ridge = 1e-6 * cp.sum_squares(delta)
+    problem = cp.Problem(cp.Minimize(cp.sum_squares(residual) + ridge), [cp.cumsum(delta) >= 0])
+    try:
+        problem.solve(solver=cp.CLARABEL)
+    except cp.SolverError as error:
+        raise FitError(
+            f"cvxpy pre-fit failed for {template.region}: {error}; fix: check the corridors"
+        ) from None
+    if delta.value is None:
+        raise FitError(
+            f"cvxpy pre-fit of {template.region} ended with status {problem.status}; fix: check the corridors"
+        )
+    slope = np.maximum(np.cumsum(delta.value) * scale, 0.0)  # [Pa] on each knot interval
+    stress = np.concatenate([[0.0], np.cumsum(slope[:-1] * np.diff(KNOT_STRAINS))])
+    reach = max(float(c.loading.deflection[-1]) for c in corridors) / template.offset  # strain reached
+    t1, t2, t3, e1, e2 = _three_slopes(KNOT_STRAINS, stress, min(reach, KNOT_STRAINS[-1]), template.e2)
+    floor = 1e-6 * max(t1, t2, t3, 1.0)
+    start = replace(template, t1=max(t1, floor), t2=max(t2, floor), t3=max(t3, floor), e1=e1, e2=e2)
+    return PrefitResult(start, KNOT_STRAINS.copy(), stress, str(problem.status))
+
+
+def _three_slopes(
+    strain: np.ndarray, stress: np.ndarray, reach: float, default_e2: float
+) -> tuple[float, float, float, float, float]:
+    """Closest three-slope law (T1, T2, T3, E1, E2) to a stress curve on [0, reach] (exhaustive search).
+
+    When the data may not reach the compaction strain, ``default_e2`` (beyond ``reach``) is a candidate.
+    """
+    samples = np.linspace(0.0, reach, 64)
+    values = np.interp(samples, strain, stress)
+    inner = strain[(strain > 0.0) & (strain < reach)]
+    best, best_cost = (1.0, 1.0, 1.0, 0.2, 0.7), np.inf
+    for i, e1 in enumerate(inner):
+        for e2 in (*inner[i + 1 :], max(default_e2, reach)):
+            design = np.column_stack([samples, np.maximum(samples - e1, 0.0), np.maximum(samples - e2, 0.0)])
+            coef, *_ = np.linalg.lstsq(design, values, rcond=None)
+            slopes = np.cumsum(coef)
+            if e2 >= reach:
+                slopes[2] = slopes[1]  # no data beyond E2: keep the secondary slope
+            cost = float(np.sum((design @ coef - values) ** 2))
+            if cost < best_cost and np.all(slopes >= 0.0):
+                best, best_cost = (*map(float, slopes), float(e1), float(min(e2, 0.98))), cost
+    return best
