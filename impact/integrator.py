@@ -132,6 +132,8 @@ class RawRun:
         (N, len(ENERGY_TERMS)) the energy account [J], cumulative works.
     q : np.ndarray
         (N, nq) configurations.
+    v : np.ndarray
+        (N, nv) velocities.
     """
 
     time: np.ndarray
@@ -146,6 +148,7 @@ class RawRun:
     ground_force: np.ndarray
     energy: np.ndarray
     q: np.ndarray
+    v: np.ndarray
 
 
 def _skew_cross(r: np.ndarray, jac: np.ndarray) -> np.ndarray:
@@ -214,7 +217,7 @@ def integrate(
     region_params = [foam.get(r) for r in region_names]
     region_offset = np.array([p.offset if p is not None else np.inf for p in region_params])
     for r, is_foam, p in zip(region_names, region_is_foam, region_params, strict=True):
-        if is_foam and p is None:
+        if settings.contacts and is_foam and p is None:
             raise ImpactInputError(
                 f"no foam parameters for region {r!r}; pass them or use the published ones"
             )
@@ -240,6 +243,7 @@ def integrate(
     rec_ground = np.zeros((n_steps, 3))
     rec_energy = np.zeros((n_steps, len(ENERGY_TERMS)))
     rec_q = np.zeros((n_steps, model.nq))
+    rec_v = np.zeros((n_steps, nv))
 
     q = np.array(q0, dtype=float)
     v = np.array(v0, dtype=float)
@@ -273,6 +277,7 @@ def integrate(
             error = total - e0 - float(np.sum(works))
             rec_energy[k] = (kinetic, potential, spring, *works, error)
             rec_q[k] = q
+            rec_v[k] = v
             rec_xv[k] = q[iq_vehicle]
             rec_vv[k] = v[iv_vehicle]
             for s, fid in enumerate(sensor_ids):
@@ -495,6 +500,7 @@ def integrate(
         ground_force=rec_ground[sl],
         energy=rec_energy[sl],
         q=rec_q[sl],
+        v=rec_v[sl],
     )
 
 

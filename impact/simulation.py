@@ -49,16 +49,18 @@ OUTPUT_DT = 1.0e-4
 CALIBRATION: Mapping[str, Mapping[str, Any]] = MappingProxyType(
     {
         "joint_stiffness_scale": {
-            "value": 1.0,
+            "value": 6.0,
             "unit": "-",
             "what": "factor on DEFAULT_STIFFNESS of pedcert.impact.joint_resistance",
-            "how": "HCT of FC, THUMS posture 3, 30/40/50 km/h against procedure section 6",
+            "how": "scan 0.3, 1, 3, 6, 10 (damping 1) and damping 0.25, 1, 4 on FC, THUMS posture 3, "
+            "30/40/50 km/h, dt 0.2 ms; 6 gives HCT 176.6 / 138.4 / 115.0 ms against 173.3 / 139.0 / 115.0 "
+            "(procedure section 6); HCT falls monotonically with stiffness (10: 166.0 / 136.2 / 112.8)",
         },
         "joint_damping_scale": {
             "value": 1.0,
             "unit": "-",
             "what": "factor on DEFAULT_DAMPING of pedcert.impact.joint_resistance",
-            "how": "HCT of FC, THUMS posture 3, 30/40/50 km/h against procedure section 6",
+            "how": "kept at 1: damping moves HCT by under 2 ms between 0.25 and 4 (at stiffness 1 and 3)",
         },
     }
 )
