@@ -85,6 +85,12 @@ def _residuals(
     return tuple(out)
 
 
+def _signed(value: float) -> str:
+    """Format a residual with its sign and three decimals, without a negative zero."""
+    text = f"{value:+.3f}"
+    return "+0.000" if text == "-0.000" else text
+
+
 def shortfall_message(targets: PostureTargets, missed: tuple[TargetResidual, ...], extra: str = "") -> str:
     """Return the one-paragraph error for targets that cannot be met."""
     parts = [
@@ -254,8 +260,8 @@ class PostureResult:
         ]
         for r in self.residuals:
             lines.append(
-                f"{r.name:<6} {r.description:<41} {r.requested:>9.1f} {r.achieved:>9.2f} {r.residual:>+9.3f} "
-                f"{r.tolerance:>5g}  {r.unit:<4}  {'yes' if r.ok else 'NO'}"
+                f"{r.name:<6} {r.description:<41} {r.requested:>9.1f} {r.achieved:>9.2f} "
+                f"{_signed(r.residual):>9} {r.tolerance:>5g}  {r.unit:<4}  {'yes' if r.ok else 'NO'}"
             )
         lines.append(f"worst residuals: {self.worst_length_mm:.3f} mm, {self.worst_angle_deg:.3f} deg")
         if self.active_limits:

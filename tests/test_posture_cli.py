@@ -1,0 +1,84 @@
+"""The ``pedcert posture`` command and the posture step of ``pedcert demo``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pedcert.cli import main
+from pedcert.posture import PostureResult, load_posture
+from pedcert.posture.cli import demo
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_unknown_posture_id_is_one_line_and_exit_2(capsys):
+    assert main(["posture", "--id", "99"]) == 2
+    line = _one_line_error(capsys)
+    assert line.startswith("pedcert: error:") and "posture 99" in line and "1 to 11" in line
+
+
+def test_bad_fix_scale_is_one_line_and_exit_2(capsys):
+    assert main(["posture", "--fix-scale", "arm=1.0"]) == 2
+    assert "GROUP=FACTOR" in _one_line_error(capsys)
+
+
+def test_unreachable_without_scaling_names_the_target(capsys, tmp_path):
+    assert main(["posture", "--no-scaling", "-o", str(tmp_path / "p.json")]) == 2
+    line = _one_line_error(capsys)
+    assert "HC_z (HC height)" in line and "short by" in line
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_single_row_writes_json_landmarks_and_plot(capsys, tmp_path):
+    out, csv, png = tmp_path / "p.json", tmp_path / "landmarks.csv", tmp_path / "p.png"
+    argv = ["posture", "--model", "THUMS", "--id", "3", "-o", str(out), "--landmarks-csv", str(csv)]
+    assert main([*argv, "--plot", str(png)]) == 0
+    stdout = capsys.readouterr().out
+    assert "THUMS posture 3: all targets met" in stdout and "HC_z" in stdout
+    doc = json.loads(out.read_text())
+    assert doc["model"] == "THUMS" and doc["posture_id"] == 3
+    assert {"pedestrian", "joint_angles_deg", "pose", "landmarks_mm", "targets", "solver"} <= set(doc)
+    assert csv.read_text().startswith("landmark,x_mm,y_mm,z_mm")
+    assert png.stat().st_size > 20_000
+    assert load_posture(out).ok
+
+
+def test_user_targets_and_stature(capsys, tmp_path):
+    table = tmp_path / "mine.csv"
+    table.write_text(
+        "# my own row\nmodel,posture,P,AC_z,K,M,G,H,PR_x,T,U,V,W,HC_x,HC_z\n"
+        "mine,1,300,900,88,102,168,176,205,95,75,150,160,40,1620\n"
+    )
+    out = tmp_path / "mine.json"
+    assert (
+        main(["posture", "--targets", str(table), "--stature-m", "1.75", "--mass-kg", "77", "-o", str(out)])
+        == 0
+    )
+    assert "mine posture 1: all targets met" in capsys.readouterr().out
+    loaded = load_posture(out)
+    assert loaded.pedestrian.stature_m == pytest.approx(1.75)
+
+
+def test_all_rows_print_worst_residuals(capsys, tmp_path):
+    assert main(["posture", "--all", "-o", str(tmp_path / "all")]) == 0
+    stdout = capsys.readouterr().out
+    assert stdout.count("THUMS posture") == 11 and stdout.count("GHBMC posture") == 3
+    assert "MISSED" not in stdout
+    assert len(list((tmp_path / "all").glob("*.json"))) == 14
+
+
+def test_demo_step_fills_the_context(tmp_path):
+    context: dict[str, object] = {}
+    summary = demo(tmp_path, context)
+    assert isinstance(context["posture"], PostureResult)
+    assert "THUMS posture 3" in summary and "\n" not in summary
+    for name in ("posture.json", "posture_landmarks.csv", "posture.png"):
+        assert (tmp_path / name).exists(), name
