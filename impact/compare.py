@@ -52,12 +52,17 @@ __all__ = [
     "ModelComparison",
     "ModelResponse",
     "compare_responses",
+    "compare_sources",
+    "comparison_table",
     "hct_from_time_histories",
     "head_impact_distance",
     "iso18571_rating",
+    "load_response",
+    "open_source",
     "path_length",
     "plot_overlays",
     "read_response_csv",
+    "read_response_isomme",
     "trajectory_distances",
     "write_response_csv",
 ]
@@ -84,8 +89,9 @@ class HctEstimate:
 
     Attributes
     ----------
-    c_time : float
-        C: first increase of the bumper contact force (the last sample before it rises from zero).
+    c_time : float | None
+        C: first increase of the bumper contact force (the last sample before it rises from zero); None when
+        the bumper never touched (a run read back from a folder).
     h_time : float | None
         H as used for ``hct`` (None when the head never hits).
     hct : float | None
@@ -100,7 +106,7 @@ class HctEstimate:
         Why the contact-force definition was used, when it was.
     """
 
-    c_time: float
+    c_time: float | None
     h_time: float | None
     hct: float | None
     h_source: str | None
@@ -307,7 +313,8 @@ class ModelResponse:
         Sensor name -> positions (n, 3) [m], x along the driving direction with the vehicle's x-displacement
         subtracted, y left, z up; a component the source does not give is NaN (y of a side-view export).
     forces : Mapping[str, np.ndarray]
-        Contact force (n,) [N] per vehicle region, with ``"total"`` (all regions).
+        Contact force (n,) [N] per vehicle region, with ``"total"`` (all regions; computed as their sum when
+        not given). A ``"ground"`` entry (ground reaction) is kept but is not a vehicle region.
     head_contact_force : np.ndarray | None
         Head-vehicle contact force (n,) [N].
     head_acceleration : np.ndarray | None
@@ -316,6 +323,8 @@ class ModelResponse:
         The procedure's HCT; computed from the time histories when not given.
     metadata : Mapping[str, str]
         Where the response came from (file, model, code, ...).
+    outline : np.ndarray | None
+        Vehicle midsection (m, 2) (x, z) [m] in the same frame as the trajectories, for plots.
     """
 
     name: str
@@ -326,6 +335,7 @@ class ModelResponse:
     head_acceleration: np.ndarray | None = None
     hct: HctEstimate | None = None
     metadata: Mapping[str, str] = field(default_factory=dict)
+    outline: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         time = np.asarray(self.time, dtype=float)
@@ -341,8 +351,9 @@ class ModelResponse:
         forces = {
             key: _as_signal(f"{self.name}: force {key}", value, n) for key, value in self.forces.items()
         }
-        if "total" not in forces and forces:
-            forces["total"] = np.sum(list(forces.values()), axis=0)
+        regions = [f for key, f in forces.items() if key != "ground"]
+        if "total" not in forces and regions:
+            forces["total"] = np.sum(regions, axis=0)
         head_force = self.head_contact_force
         head_acc = self.head_acceleration
         head_force = None if head_force is None else _as_signal("head contact force", head_force, n)
@@ -366,6 +377,42 @@ class ModelResponse:
         if self.hct is None or self.hct.h_time is None or "HC" not in self.trajectories:
             return None
         return _interp_rows(self.time, self.trajectories["HC"], self.hct.h_time)
+
+
+def load_response(folder: str | Path, name: str | None = None) -> ModelResponse:
+    """Read a pedcert run folder (``ImpactResult.save``) as a :class:`ModelResponse`.
+
+    The HCT is the run's own (C from the bumper force, H from the first head-vehicle contact force, the
+    H from the head acceleration reported beside it), so a comparison shows what ``pedcert impact`` printed.
+    """
+    from pedcert.impact.result import load_run
+
+    run = load_run(folder)
+    hct = None
+    if run.c_time is not None:
+        hct = HctEstimate(
+            run.c_time,
+            run.h_time,
+            run.hct,
+            "head_contact_force" if run.h_time is not None else None,
+            run.h_time_acceleration,
+            run.h_time,
+            "as reported by the pedcert run",
+        )
+    forces = {region: run.force(region) for region in run.regions}
+    forces["total"] = run.total_force
+    forces["ground"] = run.ground_force
+    return ModelResponse(
+        name or f"pedcert {run.vehicle} {run.speed * 3.6:g} km/h {run.posture}",
+        run.time,
+        {sensor: run.sensor(sensor) for sensor in run.sensors},
+        forces,
+        head_contact_force=run.head_force,
+        head_acceleration=run.head_acceleration,
+        hct=hct,
+        metadata={"source": str(folder), "code": "pedcert", "posture": run.posture},
+        outline=run.outline,
+    )
 
 
 def _interp_rows(time: np.ndarray, values: np.ndarray, at: float | np.ndarray) -> np.ndarray:
@@ -924,7 +971,7 @@ def plot_overlays(
     path : path
         The PNG to write (atomically).
     outline : array (m, 2), optional
-        The vehicle midsection outline (x, z) [m] to draw under the trajectories.
+        The vehicle midsection outline (x, z) [m] to draw under the trajectories (default: the reference's).
     """
     import matplotlib
 
@@ -934,6 +981,7 @@ def plot_overlays(
     from pedcert.atomic import atomic_path
 
     fig, (ax_traj, ax_force, ax_acc) = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
+    outline = reference.outline if outline is None else outline
     if outline is not None:
         o = np.asarray(outline, dtype=float)
         ax_traj.plot(1e3 * o[:, 0], 1e3 * o[:, 1], color="0.5", lw=1.5, label="vehicle")
@@ -986,3 +1034,184 @@ def plot_overlays(
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return Path(path)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Comparison of run folders, matrix folders and imported files
+# ----------------------------------------------------------------------------------------------------------
+
+
+def open_source(path: str | Path) -> dict[str, ModelResponse]:
+    """Read what ``pedcert compare`` accepts as one side, keyed by case (``FC_40kmh``).
+
+    - a pedcert run folder (``summary.json`` and ``run.npz``): one response, keyed by its own folder name;
+    - a pedcert matrix or study folder (``cases/<key>/``): one response per finished case;
+    - an FE result exported to CSV: one response keyed by the file name without ``.csv``;
+    - a folder of such CSV files (one per case, named by case key, e.g. ``FC_40kmh.csv``);
+    - an ISO-MME data set (``.mme``): needs ``pyisomme``.
+    """
+    path = Path(path)
+    if path.is_file() and path.suffix.lower() == ".csv":
+        return {path.stem: read_response_csv(path)}
+    if path.suffix.lower() == ".mme" or (path.is_dir() and any(path.glob("*.mme"))):
+        return {path.stem: read_response_isomme(path)}
+    if path.is_dir() and (path / "summary.json").is_file():
+        return {path.name: load_response(path)}
+    if path.is_dir() and (path / "cases").is_dir():
+        found = {
+            d.name: load_response(d)
+            for d in sorted((path / "cases").iterdir())
+            if (d / "summary.json").is_file()
+        }
+        if found:
+            return found
+    if path.is_dir() and any(path.glob("*.csv")):
+        return {p.stem: read_response_csv(p) for p in sorted(path.glob("*.csv"))}
+    raise ComparisonInputError(
+        f"{path} is neither a pedcert run folder (summary.json), a matrix folder (cases/), an FE result CSV, "
+        "a folder of CSV files nor an ISO-MME data set (.mme): give one of those"
+    )
+
+
+def read_response_isomme(path: str | Path, name: str | None = None) -> ModelResponse:
+    """Read an ISO-MME data set (a folder with a ``.mme`` file) with ``pyisomme``.
+
+    Channels as :mod:`pedcert.impact.isomme` writes them: sensor positions ``<code>DS{X,Y,Z}0`` (stationary-
+    vehicle view), head acceleration ``D0HEADCG00VHACR0``, head contact force ``D0HEADCG00VHFOR0``, region
+    forces ``10VEHC<NN>0000FOR0`` (``SU`` the total). Units m or mm, N or kN, m/s^2 or g are converted to SI.
+
+    Raises
+    ------
+    ComparisonInputError
+        ``pyisomme`` is missing (with the install line), a unit is unknown, or the channels lack a sensor.
+    """
+    from pedcert.impact import isomme
+
+    path = Path(path)
+    folder = path.parent if path.is_file() else path
+    try:
+        channels = isomme.read_isomme(folder)
+    except isomme.IsoMmeMissingError as error:
+        raise ComparisonInputError(
+            f"reading the ISO-MME data set {path} needs pyisomme: {error}; or export the FE result to CSV "
+            "(schema: pedcert.impact.compare) and compare that"
+        ) from None
+    if not channels:
+        raise ComparisonInputError(f"{path}: the ISO-MME data set holds no channels")
+    scale = {"m": 1.0, "mm": 1e-3, "N": 1.0, "kN": 1e3, "m/s^2": 1.0, "m / s2": 1.0, "m/s2": 1.0, "g": G0}
+
+    def si(code: str) -> tuple[np.ndarray, np.ndarray]:
+        t, values, unit = channels[code]
+        unit = unit.strip()
+        if unit not in scale:
+            raise ComparisonInputError(
+                f"{path}: channel {code} has unit {unit!r}; pedcert converts {sorted(scale)}: "
+                "convert it first"
+            )
+        return np.asarray(t, dtype=float), np.asarray(values, dtype=float) * scale[unit]
+
+    time = None
+    trajectories = {}
+    for sensor, code in isomme._SENSOR_CODES.items():
+        axes = [f"{code}{axis}0" for axis in "XYZ"]
+        if axes[0] in channels and axes[2] in channels:
+            time, x = si(axes[0])
+            _, z = si(axes[2])
+            y = si(axes[1])[1] if axes[1] in channels else np.full(x.shape, np.nan)
+            trajectories[sensor] = np.column_stack([x, y, z])
+    forces = {}
+    for region, code in isomme._REGION_CODES.items():
+        key = f"10VEHC{code}0000FOR0"
+        if key in channels:
+            time, forces[region] = si(key)
+    if time is None:
+        raise ComparisonInputError(
+            f"{path}: no sensor position or region force channels of the pedcert mapping "
+            "(see pedcert.impact.isomme) found"
+        )
+    head_force = si("D0HEADCG00VHFOR0")[1] if "D0HEADCG00VHFOR0" in channels else None
+    head_acc = si("D0HEADCG00VHACR0")[1] if "D0HEADCG00VHACR0" in channels else None
+    return ModelResponse(
+        name or folder.name, time, trajectories, forces, head_force, head_acc, metadata={"source": str(path)}
+    )
+
+
+def compare_sources(
+    reference: str | Path,
+    other: str | Path,
+    out_dir: str | Path,
+    *,
+    rate: bool = True,
+    plots: bool = True,
+) -> dict[str, ModelComparison]:
+    """Compare two sides (see :func:`open_source`) case by case and write the outputs to ``out_dir``.
+
+    Cases are paired by key; when each side holds exactly one response they are paired whatever their keys.
+    Writes ``comparison.json`` (every figure, edge units), ``comparison.md`` (the table) and, with ``plots``,
+    ``overlay_<key>.png``.
+    """
+    import json
+
+    from pedcert.atomic import write_text
+
+    a, b = open_source(reference), open_source(other)
+    if len(a) == 1 and len(b) == 1:
+        pairs = {
+            next(iter(a)) if next(iter(a)) == next(iter(b)) else f"{next(iter(a))}-vs-{next(iter(b))}": (
+                next(iter(a.values())),
+                next(iter(b.values())),
+            )
+        }
+    else:
+        common = [k for k in a if k in b]
+        if not common:
+            raise ComparisonInputError(
+                f"{reference} holds cases {sorted(a)} and {other} holds {sorted(b)}: no case in common; "
+                "name the FE files by case key (FC_40kmh.csv) or compare two single runs"
+            )
+        pairs = {k: (a[k], b[k]) for k in common}
+    out = Path(out_dir)
+    comparisons = {key: compare_responses(ra, rb, rate=rate) for key, (ra, rb) in pairs.items()}
+    write_text(
+        out / "comparison.json",
+        json.dumps({key: c.summary() for key, c in comparisons.items()}, indent=2) + "\n",
+    )
+    write_text(out / "comparison.md", comparison_table(comparisons).markdown())
+    if plots:
+        for key, (ra, rb) in pairs.items():
+            plot_overlays(ra, rb, out / f"overlay_{key}.png")
+    return comparisons
+
+
+def comparison_table(comparisons: Mapping[str, ModelComparison]) -> Any:
+    """Tabulate per case: HCTs, their difference, head distance (mm, % of path), mean ISO rating."""
+    from pedcert.impact.report import Table
+
+    rows = []
+    for key, c in comparisons.items():
+        s = c.summary()
+        head = s["head_position_at_impact"] or {}
+        overall = [r.overall for r in c.ratings]
+        rows.append(
+            (
+                key,
+                s["hct_reference_ms"],
+                s["hct_other_ms"],
+                s["hct_difference_ms"],
+                head.get("distance_mm"),
+                head.get("percent_of_path"),
+                None if not head else ("yes" if head["within_sae_j2868_15_percent"] else "NO"),
+                None if not overall else round(float(np.mean(overall)), 3),
+            )
+        )
+    columns = (
+        "case",
+        "hct_reference_ms",
+        "hct_other_ms",
+        "delta_hct_ms",
+        "head_distance_mm",
+        "head_distance_percent_of_path",
+        "within_sae_j2868_15_percent",
+        "iso18571_mean",
+    )
+    return Table(columns, rows, caption="model comparison", digits=2)

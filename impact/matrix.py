@@ -1,0 +1,505 @@
+"""The load-case matrix: every vehicle at every speed, one pedestrian model and posture (procedure §4).
+
+A case is one :func:`pedcert.impact.simulate` run, described by JSON-able params (:func:`impact_case_params`)
+and run by the module-level :func:`run_impact_case` on any executor through :mod:`pedcert.impact.sweep`; its
+run folder (``ImpactResult.save``) is ``<out>/cases/<vehicle>_<speed>kmh``. :func:`run_matrix` adds the table
+(``matrix.csv``, ``matrix.md``: HCT, C, H, head WAD and head impact speed per vehicle and speed), the plot of
+HCT against speed per vehicle (``hct_vs_speed.png``) and the grid of head trajectories (``trajectories.png``).
+
+The worker builds each vehicle and posture once per process (cached), so a pool of two workers solves the
+posture's inverse kinematics at most twice whatever the number of cases.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import io
+import json
+import math
+import os
+import re
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pedcert.atomic import atomic_path, write_text
+from pedcert.impact.errors import ImpactInputError
+from pedcert.impact.sweep import Case, SweepResult, run_sweep
+
+__all__ = [
+    "SPEEDS_KMH",
+    "VEHICLES",
+    "MatrixResult",
+    "MatrixRow",
+    "PostureSpec",
+    "case_key",
+    "impact_case_params",
+    "load_matrix",
+    "run_impact_case",
+    "run_matrix",
+    "save_impact_result",
+]
+
+#: The procedure's vehicle categories and impact speeds [km/h] (section 4).
+VEHICLES: tuple[str, ...] = ("FC", "MPV", "RDS", "SUV")
+SPEEDS_KMH: tuple[float, ...] = (30.0, 40.0, 50.0)
+MATRIX_COLUMNS = (
+    "vehicle",
+    "speed_kmh",
+    "hct_ms",
+    "c_ms",
+    "h_ms",
+    "head_wad_mm",
+    "head_impact_speed_kmh",
+    "status",
+)
+
+
+@dataclass(frozen=True)
+class PostureSpec:
+    """Which posture a case starts from.
+
+    Either a row of the posture table (``model``, ``posture_id``), optionally with some targets replaced
+    (``overrides`` in the table's units: lengths [mm], angles [deg]), solved by inverse kinematics on the
+    worker; or an already solved posture (``posture_json``: the text of ``PostureResult.save_json``), used as
+    it is.
+    """
+
+    model: str = "THUMS"
+    posture_id: int = 3
+    overrides: Mapping[str, float] = field(default_factory=dict)
+    posture_json: str | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> PostureSpec:
+        """Parse ``MODEL:ID`` (``THUMS:3``)."""
+        match = re.fullmatch(r"\s*([A-Za-z][\w-]*)\s*:\s*(\d+)\s*", text)
+        if match is None:
+            raise ImpactInputError(f"posture {text!r} is not of the form MODEL:ID, for example THUMS:3")
+        return cls(match.group(1), int(match.group(2)))
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike[str]) -> PostureSpec:
+        """Use a posture saved with ``PostureResult.save_json`` (``pedcert posture -o``)."""
+        path = Path(path)
+        if not path.is_file():
+            raise ImpactInputError(f"posture file {path} does not exist: write one with 'pedcert posture'")
+        return cls("file", 0, {}, path.read_text(encoding="utf-8"))
+
+    @classmethod
+    def from_result(cls, posture: Any) -> PostureSpec:
+        """Use a solved :class:`~pedcert.posture.PostureResult` as it is."""
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "posture.json"
+            posture.save_json(path)
+            text = path.read_text(encoding="utf-8")
+        targets = getattr(posture, "targets", None)
+        model = getattr(targets, "model", "solved")
+        posture_id = getattr(targets, "posture_id", None) or 0
+        return cls(model, int(posture_id), {}, text)
+
+    @property
+    def label(self) -> str:
+        """Short name: ``THUMS:3``, ``THUMS:3 P=305mm``."""
+        base = f"{self.model}:{self.posture_id}"
+        extra = " ".join(f"{k}={v:g}" for k, v in sorted(self.overrides.items()))
+        return f"{base} {extra}".strip()
+
+    def to_params(self) -> dict[str, Any]:
+        """JSON-able form for case params."""
+        params: dict[str, Any] = {"model": self.model, "id": self.posture_id}
+        if self.overrides:
+            params["overrides"] = {k: float(v) for k, v in sorted(self.overrides.items())}
+        if self.posture_json is not None:
+            params["json"] = self.posture_json
+        return params
+
+
+def case_key(vehicle: str, speed_kmh: float, suffix: str = "") -> str:
+    """Folder name of a case: ``FC_40kmh`` (``FC_40kmh_friction=0.2`` with a suffix)."""
+    key = f"{vehicle}_{speed_kmh:g}kmh"
+    return f"{key}_{suffix}" if suffix else key
+
+
+def impact_case_params(
+    vehicle: str,
+    speed_kmh: float,
+    posture: PostureSpec,
+    *,
+    vehicle_file: str | None = None,
+    friction: float = 0.3,
+    ground_friction: float = 0.3,
+    t_end_ms: float = 250.0,
+    dt_ms: float | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """JSON-able params of one impact case, validated at the edge (units in the names).
+
+    ``options`` are further keyword arguments of :func:`pedcert.impact.simulate` (the contact-model variants),
+    passed as they are.
+    """
+    if not (math.isfinite(speed_kmh) and 0 < speed_kmh <= 120):
+        raise ImpactInputError(f"speed {speed_kmh} km/h is outside 0-120 km/h: the procedure uses 30, 40, 50")
+    if not (math.isfinite(t_end_ms) and 0 < t_end_ms <= 1000):
+        raise ImpactInputError(f"t_end {t_end_ms} ms is outside 0-1000 ms: the default 250 ms covers HCT")
+    for name, value in (("friction", friction), ("ground friction", ground_friction)):
+        if not (math.isfinite(value) and 0 <= value <= 2):
+            raise ImpactInputError(f"{name} {value} is outside 0-2: the procedure uses 0.3")
+    if vehicle_file is None and vehicle not in VEHICLES:
+        raise ImpactInputError(
+            f"vehicle {vehicle!r} is not an embedded category {list(VEHICLES)}: pick one, or pass "
+            "--vehicle-file"
+        )
+    return {
+        "vehicle": vehicle,
+        "vehicle_file": None if vehicle_file is None else str(Path(vehicle_file).resolve()),
+        "speed_kmh": float(speed_kmh),
+        "posture": posture.to_params(),
+        "posture_label": posture.label,
+        "friction": float(friction),
+        "ground_friction": float(ground_friction),
+        "t_end_ms": float(t_end_ms),
+        "dt_ms": None if dt_ms is None else float(dt_ms),
+        "options": dict(options or {}),
+    }
+
+
+@functools.lru_cache(maxsize=8)
+def _vehicle(category: str, vehicle_file: str | None) -> Any:
+    from pedcert.impact.vehicle import GenericVehicle
+
+    if vehicle_file is None:
+        return GenericVehicle.load(category)
+    return GenericVehicle.from_toml(vehicle_file, category)
+
+
+@functools.lru_cache(maxsize=32)
+def _posture(key: str) -> Any:
+    from pedcert.posture.result import load_posture
+    from pedcert.posture.solver import solve_posture
+    from pedcert.posture.targets import posture_targets
+
+    spec = json.loads(key)
+    if "json" in spec:
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "posture.json"
+            path.write_text(spec["json"], encoding="utf-8")
+            return load_posture(path)
+    targets = posture_targets(spec["model"], int(spec["id"]))
+    if spec.get("overrides"):
+        targets = targets.with_values(**spec["overrides"])
+    return solve_posture(targets)
+
+
+def run_impact_case(params: Mapping[str, Any]) -> Any:
+    """Run one impact case on a worker: ``simulate`` with the case's vehicle, posture, speed, settings."""
+    from pedcert.impact.simulation import simulate
+
+    vehicle = _vehicle(params["vehicle"], params.get("vehicle_file"))
+    posture = _posture(json.dumps(params["posture"], sort_keys=True))
+    dt = None if params.get("dt_ms") is None else 1e-3 * float(params["dt_ms"])
+    return simulate(
+        vehicle,
+        posture,
+        float(params["speed_kmh"]) / 3.6,
+        friction=float(params["friction"]),
+        ground_friction=float(params["ground_friction"]),
+        t_end=1e-3 * float(params["t_end_ms"]),
+        dt=dt,
+        posture_label=params.get("posture_label"),
+        **dict(params.get("options") or {}),
+    )
+
+
+def save_impact_result(result: Any, folder: Path) -> None:
+    """Sweep ``save`` callback: the run folder of ``ImpactResult.save``."""
+    result.save(folder)
+
+
+@dataclass(frozen=True)
+class MatrixRow:
+    """One case of the matrix in edge units (None where the case failed or the head never hit).
+
+    Attributes
+    ----------
+    vehicle : str
+        Vehicle category.
+    speed_kmh : float
+        Impact speed [km/h].
+    hct_ms, c_ms, h_ms : float | None
+        HCT = H - C and its two events [ms] (H: first non-zero head-vehicle contact force, as the run
+        reports).
+    head_wad_mm : float | None
+        Wrap-around distance of the head impact point [mm].
+    head_impact_speed_kmh : float | None
+        Resultant head speed relative to the vehicle at head impact [km/h].
+    status : str
+        ``ok``, ``no head impact`` or ``failed: <error>``.
+    """
+
+    vehicle: str
+    speed_kmh: float
+    hct_ms: float | None
+    c_ms: float | None
+    h_ms: float | None
+    head_wad_mm: float | None
+    head_impact_speed_kmh: float | None
+    status: str
+
+    def cells(self) -> tuple[Any, ...]:
+        """Return the row in the order of the table's columns."""
+        return tuple(getattr(self, c) for c in MATRIX_COLUMNS)
+
+
+def _row_from_summary(vehicle: str, speed_kmh: float, summary: Mapping[str, Any]) -> MatrixRow:
+    """Build a matrix row from a run folder's ``summary.json`` (edge units)."""
+
+    def number(*names: str) -> float | None:
+        for name in names:
+            value = summary.get(name)
+            if isinstance(value, int | float) and math.isfinite(value):
+                return float(value)
+        return None
+
+    hct = number("hct_ms")
+    status = "ok" if hct is not None else "no head impact"
+    return MatrixRow(
+        vehicle,
+        speed_kmh,
+        hct,
+        number("c_ms"),
+        number("h_force_ms"),
+        number("head_wad_mm"),
+        number("head_impact_speed_kmh"),
+        status,
+    )
+
+
+@dataclass(frozen=True)
+class MatrixResult:
+    """The load-case matrix.
+
+    Attributes
+    ----------
+    out_dir : pathlib.Path
+        The matrix folder.
+    rows : tuple[MatrixRow, ...]
+        One per case, vehicles outer, speeds inner.
+    sweep : SweepResult | None
+        How the cases ran (None when loaded from a folder).
+    """
+
+    out_dir: Path
+    rows: tuple[MatrixRow, ...]
+    sweep: SweepResult | None = None
+
+    def table(self) -> Any:
+        """Return the table as a :class:`pedcert.impact.report.Table`."""
+        from pedcert.impact.report import Table
+
+        return Table(MATRIX_COLUMNS, [r.cells() for r in self.rows], caption="load-case matrix")
+
+    def hct(self, vehicle: str, speed_kmh: float) -> float | None:
+        """HCT of one case [ms] (None when it failed or the head never hit)."""
+        for row in self.rows:
+            if row.vehicle == vehicle and row.speed_kmh == speed_kmh:
+                return row.hct_ms
+        raise ImpactInputError(f"no case {vehicle} at {speed_kmh:g} km/h in {self.out_dir}")
+
+    def case_folder(self, vehicle: str, speed_kmh: float) -> Path:
+        """Return the run folder of one case."""
+        return self.out_dir / "cases" / case_key(vehicle, speed_kmh)
+
+
+def _write_tables(out: Path, rows: Sequence[MatrixRow]) -> None:
+    from pedcert.impact.report import Table
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(MATRIX_COLUMNS)
+    for row in rows:
+        writer.writerow(
+            ["" if v is None else (f"{v:.4f}" if isinstance(v, float) else v) for v in row.cells()]
+        )
+    write_text(out / "matrix.csv", buffer.getvalue())
+    table = Table(MATRIX_COLUMNS, [r.cells() for r in rows])
+    write_text(out / "matrix.md", table.markdown())
+
+
+def plot_hct_vs_speed(rows: Sequence[MatrixRow], path: str | os.PathLike[str]) -> Path:
+    """Plot HCT [ms] against impact speed [km/h], one line per vehicle; write a PNG atomically."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
+    for vehicle in dict.fromkeys(r.vehicle for r in rows):
+        points = [(r.speed_kmh, r.hct_ms) for r in rows if r.vehicle == vehicle and r.hct_ms is not None]
+        if points:
+            speeds, hcts = zip(*sorted(points), strict=True)
+            ax.plot(speeds, hcts, "o-", label=vehicle)
+    ax.set(xlabel="impact speed [km/h]", ylabel="HCT [ms]", title="head contact time")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_trajectory_grid(responses: Mapping[tuple[str, float], Any], path: str | os.PathLike[str]) -> Path:
+    """Grid of head (HC) and other sensor trajectories, one panel per case (rows vehicles, columns speeds).
+
+    ``responses`` maps (vehicle, speed_kmh) to a :class:`~pedcert.impact.compare.ModelResponse` (a missing
+    case is drawn as failed); each panel shows the vehicle outline of its response.
+    """
+    import matplotlib.pyplot as plt
+
+    vehicles = list(dict.fromkeys(v for v, _ in responses))
+    speeds = sorted({s for _, s in responses})
+    fig, axes = plt.subplots(
+        len(vehicles),
+        len(speeds),
+        figsize=(3.6 * len(speeds), 3.0 * len(vehicles)),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+        constrained_layout=True,
+    )
+    for i, vehicle in enumerate(vehicles):
+        for j, speed in enumerate(speeds):
+            ax = axes[i][j]
+            response = responses.get((vehicle, speed))
+            if response is not None and response.outline is not None:
+                o = np.asarray(response.outline)
+                ax.plot(1e3 * o[:, 0], 1e3 * o[:, 1], color="0.5", lw=1.2)
+            if response is None:
+                ax.text(0.5, 0.5, "failed", transform=ax.transAxes, ha="center", color="C3")
+            else:
+                for sensor, positions in response.trajectories.items():
+                    style = {"lw": 1.6, "color": "C3"} if sensor == "HC" else {"lw": 0.7, "color": "0.3"}
+                    ax.plot(1e3 * positions[:, 0], 1e3 * positions[:, 2], **style)
+                head = response.head_position_at_impact()
+                if head is not None:
+                    ax.plot(1e3 * head[0], 1e3 * head[2], "o", mfc="none", color="k")
+            ax.set_title(f"{vehicle} {speed:g} km/h", fontsize=9)
+            ax.set_aspect("equal", adjustable="box")
+            if i == len(vehicles) - 1:
+                ax.set_xlabel("x, stationary vehicle [mm]")
+            if j == 0:
+                ax.set_ylabel("z [mm]")
+    fig.suptitle("sensor trajectories (HC red, head impact circled)")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def run_matrix(
+    out_dir: str | os.PathLike[str],
+    *,
+    vehicles: Sequence[str] = VEHICLES,
+    speeds_kmh: Sequence[float] = SPEEDS_KMH,
+    posture: PostureSpec | None = None,
+    vehicle_file: str | None = None,
+    friction: float = 0.3,
+    ground_friction: float = 0.3,
+    t_end_ms: float = 250.0,
+    dt_ms: float | None = None,
+    options: Mapping[str, Any] | None = None,
+    executor: Any = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    plots: bool = True,
+) -> MatrixResult:
+    """Run the load-case matrix (resumable, see :func:`pedcert.impact.sweep.run_sweep`) and write its outputs.
+
+    Returns
+    -------
+    MatrixResult
+        The table rows; failed cases have status ``failed: ...`` and empty numbers.
+    """
+    out = Path(out_dir)
+    posture = posture or PostureSpec()
+    if not vehicles or not speeds_kmh:
+        raise ImpactInputError("the matrix needs at least one vehicle and one speed")
+    cases = []
+    for vehicle in vehicles:
+        for speed in speeds_kmh:
+            params = impact_case_params(
+                vehicle,
+                float(speed),
+                posture,
+                vehicle_file=vehicle_file,
+                friction=friction,
+                ground_friction=ground_friction,
+                t_end_ms=t_end_ms,
+                dt_ms=dt_ms,
+                options=options,
+            )
+            cases.append(Case(case_key(vehicle, float(speed)), params))
+    sweep = run_sweep(
+        run_impact_case,
+        cases,
+        out,
+        save=save_impact_result,
+        executor=executor,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        description="load cases",
+    )
+    result = _collect(out, [(c.params["vehicle"], c.params["speed_kmh"]) for c in cases], sweep)
+    _write_tables(out, result.rows)
+    if plots:
+        write_matrix_plots(result)
+    return result
+
+
+def _collect(out: Path, order: Sequence[tuple[str, float]], sweep: SweepResult | None) -> MatrixResult:
+    failures = {o.key: o.error for o in sweep.failures} if sweep is not None else {}
+    rows = []
+    for vehicle, speed in order:
+        key = case_key(vehicle, speed)
+        summary_path = out / "cases" / key / "summary.json"
+        if key in failures or not summary_path.is_file():
+            error = failures.get(key, "no run folder")
+            rows.append(MatrixRow(vehicle, speed, None, None, None, None, None, f"failed: {error}"))
+            continue
+        rows.append(_row_from_summary(vehicle, speed, json.loads(summary_path.read_text(encoding="utf-8"))))
+    return MatrixResult(out, tuple(rows), sweep)
+
+
+def write_matrix_plots(result: MatrixResult) -> tuple[Path, Path]:
+    """Write ``hct_vs_speed.png`` and ``trajectories.png`` of a matrix folder."""
+    from pedcert.impact.compare import load_response
+
+    responses = {}
+    for row in result.rows:
+        if not row.status.startswith("failed"):
+            folder = result.case_folder(row.vehicle, row.speed_kmh)
+            responses[(row.vehicle, row.speed_kmh)] = load_response(folder)
+    hct = plot_hct_vs_speed(result.rows, result.out_dir / "hct_vs_speed.png")
+    grid = plot_trajectory_grid(responses, result.out_dir / "trajectories.png")
+    return hct, grid
+
+
+def load_matrix(folder: str | os.PathLike[str]) -> MatrixResult:
+    """Read a matrix folder written by :func:`run_matrix` (its ``cases/*/case.json`` and run folders)."""
+    out = Path(folder)
+    records = sorted((out / "cases").glob("*/case.json"))
+    if not records:
+        raise ImpactInputError(
+            f"{out} holds no matrix cases (cases/*/case.json): run 'pedcert matrix -o {out}'"
+        )
+    order = []
+    for record_path in records:
+        params = json.loads(record_path.read_text(encoding="utf-8"))["params"]
+        order.append((params["vehicle"], float(params["speed_kmh"])))
+    rank = {v: k for k, v in enumerate(VEHICLES)}
+    order.sort(key=lambda vs: (rank.get(vs[0], len(rank)), vs[0], vs[1]))
+    return _collect(out, order, None)

@@ -1,0 +1,288 @@
+"""Posture uncertainty: the HCT distribution over postures sampled within the procedure's tolerances.
+
+The procedure fixes the heel-to-heel distance to 310 +/- 10 mm (section 4) and states that HCT is the
+sensitive output; the posture table's angles are measured values whose repeatability is a few degrees. This
+module samples postures around a table row (default THUMS posture 3) and runs each through inverse kinematics
+and the impact simulation, then reports the HCT mean, standard deviation and 5-95 % range with a histogram.
+
+Sampled targets (Latin hypercube, uniform within the bounds; seeded, so a rerun resumes the same samples):
+
+- ``P`` heel-to-heel distance: 300 to 320 mm (procedure section 4: 310 +/- 10 mm);
+- ``K, M`` upper-leg angles, ``G, H`` knee flexion, ``T, U`` upper-arm angles, ``V, W`` elbow flexion: the
+  row's value +/- 2 deg (*project assumption*: the positioning repeatability of an HBM pre-simulation; change
+  it with :class:`PostureTolerances`).
+
+A sample whose targets the inverse kinematics cannot meet fails like any case (recorded, the others go on)
+and is left out of the statistics, which say how many samples they rest on.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pedcert.atomic import atomic_path, write_text
+from pedcert.impact.errors import ImpactInputError
+from pedcert.impact.matrix import (
+    PostureSpec,
+    _row_from_summary,
+    case_key,
+    impact_case_params,
+    run_impact_case,
+    save_impact_result,
+)
+from pedcert.impact.sweep import Case, SweepResult, run_sweep
+
+__all__ = ["HctDistribution", "PostureTolerances", "UncertaintyResult", "run_uncertainty", "sample_postures"]
+
+_ANGLES = ("K", "M", "G", "H", "T", "U", "V", "W")
+
+
+@dataclass(frozen=True)
+class PostureTolerances:
+    """Bounds of the sampled posture targets, in the posture table's units.
+
+    Attributes
+    ----------
+    heel_to_heel_mm : tuple[float, float]
+        Range of ``P`` [mm] (procedure section 4: 310 +/- 10 mm).
+    angle_deg : Mapping[str, float]
+        Half-width [deg] of the uniform variation of each angle target about the row's value (*project
+        assumption*: 2 deg for the leg and arm angles).
+    """
+
+    heel_to_heel_mm: tuple[float, float] = (300.0, 320.0)
+    angle_deg: Mapping[str, float] = field(default_factory=lambda: dict.fromkeys(_ANGLES, 2.0))
+
+    def __post_init__(self) -> None:
+        low, high = self.heel_to_heel_mm
+        if not (0 < low <= high):
+            raise ImpactInputError(
+                f"heel-to-heel range {self.heel_to_heel_mm} mm must satisfy 0 < low <= high"
+            )
+        for name, width in self.angle_deg.items():
+            if name not in _ANGLES or not (math.isfinite(width) and width >= 0):
+                raise ImpactInputError(
+                    f"angle tolerance {name}={width} deg: names are {list(_ANGLES)}, widths finite and >= 0"
+                )
+
+
+def sample_postures(
+    n: int,
+    base: PostureSpec | None = None,
+    tolerances: PostureTolerances | None = None,
+    seed: int = 0,
+) -> list[PostureSpec]:
+    """Sample ``n`` postures (Latin hypercube) within the tolerances about a posture-table row."""
+    from scipy.stats import qmc
+
+    from pedcert.posture.targets import posture_targets
+
+    if n < 2:
+        raise ImpactInputError(f"--n {n}: sample at least 2 postures (200 gives a stable 5-95 % range)")
+    base = base or PostureSpec()
+    if base.posture_json is not None:
+        raise ImpactInputError(
+            "posture uncertainty samples about a posture-table row: give MODEL:ID, not a file"
+        )
+    tolerances = tolerances or PostureTolerances()
+    row = posture_targets(base.model, base.posture_id).edge_values()
+    names = ["P", *[a for a in tolerances.angle_deg if a in row]]
+    lows = [tolerances.heel_to_heel_mm[0]] + [row[a] - tolerances.angle_deg[a] for a in names[1:]]
+    highs = [tolerances.heel_to_heel_mm[1]] + [row[a] + tolerances.angle_deg[a] for a in names[1:]]
+    unit = qmc.LatinHypercube(d=len(names), seed=seed).random(n)
+    values = qmc.scale(unit, lows, np.maximum(highs, np.nextafter(lows, np.inf)))
+    return [
+        PostureSpec(
+            base.model, base.posture_id, {k: round(float(v), 3) for k, v in zip(names, sample, strict=True)}
+        )
+        for sample in values
+    ]
+
+
+@dataclass(frozen=True)
+class HctDistribution:
+    """Statistics of the sampled HCTs [ms].
+
+    Attributes
+    ----------
+    n : int
+        Samples with a head impact that the statistics rest on.
+    mean, std : float
+        Mean and sample standard deviation [ms].
+    p5, p95 : float
+        5 % and 95 % percentiles [ms].
+    minimum, maximum : float
+        Extremes [ms].
+    failed : int
+        Samples that failed or had no head impact.
+    """
+
+    n: int
+    mean: float
+    std: float
+    p5: float
+    p95: float
+    minimum: float
+    maximum: float
+    failed: int
+
+    @classmethod
+    def of(cls, hcts_ms: Sequence[float], failed: int = 0) -> HctDistribution:
+        """Statistics of a list of HCTs [ms]."""
+        values = np.asarray(hcts_ms, dtype=float)
+        if values.size < 2:
+            raise ImpactInputError(
+                f"only {values.size} sample(s) gave a head impact ({failed} failed): not enough for a "
+                "distribution; see the failures in the case folders"
+            )
+        p5, p95 = np.percentile(values, [5.0, 95.0])
+        return cls(
+            int(values.size),
+            float(values.mean()),
+            float(values.std(ddof=1)),
+            float(p5),
+            float(p95),
+            float(values.min()),
+            float(values.max()),
+            int(failed),
+        )
+
+    def line(self) -> str:
+        """One line for the terminal."""
+        return (
+            f"HCT {self.mean:.1f} +/- {self.std:.1f} ms (mean +/- SD), 5-95 % range "
+            f"{self.p5:.1f}-{self.p95:.1f} ms, min {self.minimum:.1f}, max {self.maximum:.1f} ms, "
+            f"over {self.n} samples"
+            + (f" ({self.failed} failed or without head impact)" if self.failed else "")
+        )
+
+
+@dataclass(frozen=True)
+class UncertaintyResult:
+    """The study: samples, their HCTs [ms] (None where failed) and the distribution."""
+
+    out_dir: Path
+    samples: tuple[PostureSpec, ...]
+    hct_ms: tuple[float | None, ...]
+    distribution: HctDistribution
+    sweep: SweepResult
+
+
+def run_uncertainty(
+    out_dir: str | os.PathLike[str],
+    n: int = 200,
+    *,
+    vehicle: str = "FC",
+    speed_kmh: float = 40.0,
+    posture: PostureSpec | None = None,
+    tolerances: PostureTolerances | None = None,
+    seed: int = 0,
+    vehicle_file: str | None = None,
+    friction: float = 0.3,
+    ground_friction: float = 0.3,
+    t_end_ms: float = 250.0,
+    dt_ms: float | None = None,
+    options: Mapping[str, Any] | None = None,
+    executor: Any = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    plots: bool = True,
+) -> UncertaintyResult:
+    """Sample postures, run every case (resumable sweep), and write the HCT distribution and histogram."""
+    out = Path(out_dir)
+    samples = sample_postures(n, posture, tolerances, seed)
+    cases = [
+        Case(
+            case_key(vehicle, speed_kmh, f"sample{k:04d}"),
+            impact_case_params(
+                vehicle,
+                speed_kmh,
+                spec,
+                vehicle_file=vehicle_file,
+                friction=friction,
+                ground_friction=ground_friction,
+                t_end_ms=t_end_ms,
+                dt_ms=dt_ms,
+                options=options,
+            ),
+        )
+        for k, spec in enumerate(samples)
+    ]
+    sweep = run_sweep(
+        run_impact_case,
+        cases,
+        out,
+        save=save_impact_result,
+        executor=executor,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        description="posture samples",
+    )
+    hcts: list[float | None] = []
+    for case in cases:
+        summary_path = out / "cases" / case.key / "summary.json"
+        if not summary_path.is_file():
+            hcts.append(None)
+            continue
+        hcts.append(_row_from_summary(vehicle, speed_kmh, json.loads(summary_path.read_text("utf-8"))).hct_ms)
+    valid = [h for h in hcts if h is not None]
+    distribution = HctDistribution.of(valid, failed=len(hcts) - len(valid))
+    result = UncertaintyResult(out, tuple(samples), tuple(hcts), distribution, sweep)
+    _write_outputs(result, plots)
+    return result
+
+
+def _write_outputs(result: UncertaintyResult, plots: bool) -> None:
+    names = list(result.samples[0].overrides)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["sample", *[f"{k}_{'mm' if k == 'P' else 'deg'}" for k in names], "hct_ms"])
+    for k, (spec, hct) in enumerate(zip(result.samples, result.hct_ms, strict=True)):
+        writer.writerow(
+            [k, *[f"{spec.overrides[a]:.3f}" for a in names], "" if hct is None else f"{hct:.4f}"]
+        )
+    write_text(result.out_dir / "uncertainty.csv", buffer.getvalue())
+    d = result.distribution
+    stats = {
+        "n": d.n,
+        "failed": d.failed,
+        "hct_mean_ms": d.mean,
+        "hct_std_ms": d.std,
+        "hct_p5_ms": d.p5,
+        "hct_p95_ms": d.p95,
+        "hct_min_ms": d.minimum,
+        "hct_max_ms": d.maximum,
+    }
+    write_text(result.out_dir / "uncertainty.json", json.dumps(stats, indent=2) + "\n")
+    if plots:
+        plot_histogram(result, result.out_dir / "hct_histogram.png")
+
+
+def plot_histogram(result: UncertaintyResult, path: str | os.PathLike[str]) -> Path:
+    """Histogram of the sampled HCTs with the mean and the 5-95 % range marked."""
+    import matplotlib.pyplot as plt
+
+    d = result.distribution
+    values = [h for h in result.hct_ms if h is not None]
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    ax.hist(values, bins=max(5, min(30, len(values) // 5)), color="C0", alpha=0.8)
+    ax.axvline(d.mean, color="k", label=f"mean {d.mean:.1f} ms")
+    ax.axvspan(d.p5, d.p95, color="0.5", alpha=0.2, label=f"5-95 %: {d.p5:.1f}-{d.p95:.1f} ms")
+    ax.set(xlabel="HCT [ms]", ylabel="samples", title=f"HCT over {d.n} sampled postures (SD {d.std:.2f} ms)")
+    ax.legend(fontsize=8)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return Path(path)

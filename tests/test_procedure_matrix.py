@@ -1,0 +1,213 @@
+"""The procedure on the real simulation, at reduced size: matrix, sensitivity, uncertainty, compare, demo.
+
+Every run stops 5 ms after the first head contact (``--stop-after-head-impact-ms 5``): HCT and the head impact
+figures are complete then, and the suite stays within its time budget.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pedcert import cli
+from pedcert.impact import procedure_cli
+from pedcert.impact.compare import (
+    compare_sources,
+    load_response,
+    read_response_csv,
+    write_response_csv,
+)
+from pedcert.impact.errors import ImpactInputError
+from pedcert.impact.matrix import PostureSpec, load_matrix, run_matrix
+from pedcert.impact.sensitivity import parse_variation, run_sensitivity
+from pedcert.impact.uncertainty import HctDistribution, sample_postures
+
+FAST = {"stop_after_head_impact": 0.005}
+
+
+@pytest.fixture(scope="module")
+def matrix(tmp_path_factory):
+    """FC at 40 and 50 km/h through the command line, on two local workers."""
+    out = tmp_path_factory.mktemp("matrix")
+    code = cli.main(
+        [
+            "matrix",
+            "--vehicles",
+            "FC",
+            "--speeds-kmh",
+            "40",
+            "50",
+            "-o",
+            str(out),
+            "--workers",
+            "2",
+            "--no-progress",
+            "--stop-after-head-impact-ms",
+            "5",
+        ]
+    )
+    assert code == 0
+    return out
+
+
+def test_matrix_table_files_and_plots(matrix, capsys):
+    result = load_matrix(matrix)
+    assert [(r.vehicle, r.speed_kmh, r.status) for r in result.rows] == [
+        ("FC", 40.0, "ok"),
+        ("FC", 50.0, "ok"),
+    ]
+    hct40, hct50 = result.hct("FC", 40.0), result.hct("FC", 50.0)
+    assert hct50 < hct40, f"HCT must fall with speed: {hct40=} {hct50=}"
+    for row in result.rows:
+        summary = json.loads((result.case_folder(row.vehicle, row.speed_kmh) / "summary.json").read_text())
+        assert row.hct_ms == summary["hct_ms"] and row.head_wad_mm == summary["head_wad_mm"]
+        assert row.head_impact_speed_kmh == summary["head_impact_speed_kmh"]
+        np.testing.assert_allclose(row.hct_ms, row.h_ms - row.c_ms, atol=1e-3, err_msg="HCT = H - C")
+    csv_lines = (matrix / "matrix.csv").read_text().splitlines()
+    assert csv_lines[0] == "vehicle,speed_kmh,hct_ms,c_ms,h_ms,head_wad_mm,head_impact_speed_kmh,status"
+    assert len(csv_lines) == 3
+    assert (matrix / "matrix.md").read_text().startswith("| vehicle | speed_kmh | hct_ms |")
+    for png in ("hct_vs_speed.png", "trajectories.png"):
+        assert (matrix / png).read_bytes()[:4] == b"\x89PNG", png
+
+
+def test_matrix_rerun_resumes_every_case(matrix):
+    again = run_matrix(
+        matrix, vehicles=["FC"], speeds_kmh=[40, 50], options=FAST, workers=1, progress=False, plots=False
+    )
+    assert [o.status for o in again.sweep.outcomes] == ["resumed", "resumed"]
+    assert again.rows == load_matrix(matrix).rows
+
+
+def test_compare_run_against_its_own_csv_export_and_against_another_speed(matrix, tmp_path):
+    run40 = matrix / "cases" / "FC_40kmh"
+    exported = write_response_csv(load_response(run40), tmp_path / "fe" / "FC_40kmh.csv")
+    same = compare_sources(run40, exported, tmp_path / "same", rate=False)
+    (comparison,) = same.values()
+    assert max(d.max for d in comparison.distances) < 1e-6, "the CSV export must keep the trajectories"
+    assert comparison.head is not None
+    # The CSV side gets H from the procedure's function (head acceleration first); within a few samples.
+    assert abs(comparison.hct_difference) < 2e-3
+    other = compare_sources(matrix / "cases" / "FC_40kmh", matrix / "cases" / "FC_50kmh", tmp_path / "o")
+    (faster,) = other.values()
+    assert faster.hct_difference < 0
+    assert {r.signal for r in faster.ratings} >= {"HC_x", "HC_z", "force_total"}
+    assert all(0.0 <= r.overall <= 1.0 for r in faster.ratings)
+    assert (tmp_path / "o" / "overlay_FC_40kmh-vs-FC_50kmh.png").is_file()
+    written = json.loads((tmp_path / "o" / "comparison.json").read_text())
+    assert written["FC_40kmh-vs-FC_50kmh"]["hct_difference_ms"] == pytest.approx(1e3 * faster.hct_difference)
+    assert read_response_csv(exported).hct is not None
+
+
+def test_compare_command_matrix_against_matrix(matrix, tmp_path, capsys):
+    assert cli.main(["compare", str(matrix), str(matrix), "-o", str(tmp_path), "--no-iso"]) == 0
+    out = capsys.readouterr().out
+    assert "| FC_40kmh |" in out and "| FC_50kmh |" in out
+    assert "within the SAE J2868 15 % corridor" in out
+
+
+def test_compare_command_rejects_unknown_inputs(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert cli.main(["compare", str(tmp_path / "empty"), str(tmp_path / "empty")]) == 2
+    assert "neither a pedcert run folder" in capsys.readouterr().err
+
+
+def test_sensitivity_over_friction(tmp_path):
+    result = run_sensitivity(
+        tmp_path, [parse_variation("friction=0.2,0.3,0.5")], options=FAST, workers=2, progress=False
+    )
+    assert [r.parameter for r in result.rows] == ["baseline", "friction", "friction", "friction"]
+    assert len(result.sweep.outcomes) == 3, "friction=0.3 is the baseline case and must not run twice"
+    base = result.rows[0]
+    same = next(r for r in result.rows if r.value == "0.3")
+    assert same.key == base.key and same.delta_hct_ms == 0.0
+    assert all(r.hct_ms is not None for r in result.rows)
+    for name in ("sensitivity.csv", "sensitivity.md", "hct_bars.png", "trajectories_friction.png"):
+        assert (tmp_path / name).is_file(), name
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("friction", "NAME=VALUES"),
+        ("posture=THUMS", "MODEL:IDS"),
+        ("posture=THUMS:5-2", "backwards"),
+        ("friction=a,b", "must be numbers"),
+        ("colour=red", "not a known setting"),
+    ],
+)
+def test_variation_parse_errors(text, message):
+    with pytest.raises(ImpactInputError, match=message):
+        parse_variation(text)
+
+
+def test_variation_parsing():
+    postures = parse_variation("posture=THUMS:1-3,5")
+    assert [p.label for p in postures.values] == ["THUMS:1", "THUMS:2", "THUMS:3", "THUMS:5"]
+    assert parse_variation("option.gravity=false").values == (False,)
+    assert parse_variation("ground-friction=0.3,0.6").values == (0.3, 0.6)
+
+
+def test_posture_samples_stay_within_the_tolerances():
+    samples = sample_postures(50, PostureSpec("THUMS", 3), seed=1)
+    heel = np.array([s.overrides["P"] for s in samples])
+    assert heel.min() >= 300.0 and heel.max() <= 320.0
+    assert np.ptp(heel) > 15.0, "the Latin hypercube must cover the heel-to-heel range"
+    knee = np.array([s.overrides["G"] for s in samples])
+    assert np.all(np.abs(knee - 166.0) <= 2.0)
+    assert sample_postures(5, seed=7) == sample_postures(5, seed=7), (
+        "seeded: a rerun resumes the same samples"
+    )
+    with pytest.raises(ImpactInputError, match="at least 2"):
+        sample_postures(1)
+
+
+def test_hct_distribution_statistics():
+    d = HctDistribution.of([140.0, 141.0, 142.0, 143.0, 144.0], failed=1)
+    assert d.mean == pytest.approx(142.0) and d.std == pytest.approx(
+        np.std([140, 141, 142, 143, 144], ddof=1)
+    )
+    assert d.p5 == pytest.approx(140.2) and d.p95 == pytest.approx(143.8)
+    assert "1 failed" in d.line()
+    with pytest.raises(ImpactInputError, match="not enough"):
+        HctDistribution.of([140.0])
+
+
+def test_uncertainty_command_at_reduced_size(tmp_path, capsys):
+    code = cli.main(
+        [
+            "uncertainty",
+            "--n",
+            "3",
+            "--seed",
+            "2",
+            "-o",
+            str(tmp_path),
+            "--workers",
+            "2",
+            "--no-progress",
+            "--stop-after-head-impact-ms",
+            "5",
+        ]
+    )
+    out = capsys.readouterr().out
+    stats = json.loads((tmp_path / "uncertainty.json").read_text())
+    assert code in (0, 1)  # a sample whose posture the IK cannot reach is a recorded failure
+    assert stats["n"] + stats["failed"] == 3 and stats["n"] >= 2
+    assert stats["hct_p5_ms"] <= stats["hct_mean_ms"] <= stats["hct_p95_ms"]
+    assert "HCT" in out and (tmp_path / "hct_histogram.png").is_file()
+
+
+def test_demo_step_writes_the_report(tmp_path, monkeypatch, matrix):
+    monkeypatch.setattr(procedure_cli, "DEMO_VEHICLES", ("FC",))
+    monkeypatch.setattr(procedure_cli, "DEMO_SPEEDS_KMH", (40.0, 50.0))
+    monkeypatch.setattr(procedure_cli, "DEMO_OPTIONS", FAST)
+    # Reuse the module's matrix cases: the demo resumes them (same params) instead of recomputing.
+    (tmp_path / "matrix").symlink_to(matrix, target_is_directory=True)
+    summary = procedure_cli.demo(tmp_path, {})
+    assert "2 of 2 load cases with head impact" in summary
+    page = (tmp_path / "report.html").read_text()
+    assert page.count("data:image/png;base64,") >= 2
+    assert "reference_hct_ms" in page and "<td>139.0</td>" in page
