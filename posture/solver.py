@@ -46,8 +46,8 @@ __all__ = ["SolverOptions", "solve_posture"]
 _CONSTRAINT_EPS = 1e-8
 #: Stop when every constraint row is below this (weighted: 0.01 mm, 0.0025 deg) [-] ...
 _CONSTRAINT_DONE = 0.1
-#: ... and the objective decreased by less than this fraction in the last iteration [-].
-_STANCE_DONE = 1e-2
+#: ... and the stance tier changed by less than this fraction in the last iteration [-].
+_STANCE_DONE = 1e-3
 #: Proximal damping of the stance tier: limits how far one step moves along the targets' null space [-].
 _DAMPING = 0.1
 #: Largest step of one iteration in any variable [rad, m, -].
@@ -469,6 +469,7 @@ def solve_posture(
 
     r, jac = problem.evaluate(q, scales)
     current = merit(r)
+    stance = 0.5 * float(r[nc:] @ r[nc:])
     mu = _DAMPING
     iterations = 0
     for iterations in range(1, options.max_iterations + 1):
@@ -498,9 +499,12 @@ def solve_posture(
         r, jac = problem.evaluate(q, scales)
         if decrease <= 1e-12 * current or alpha * np.max(np.abs(delta)) < 1e-10:
             break
-        # Converged enough: constraints far inside tolerance, the stance tier no longer improving.
-        if np.max(np.abs(r[:nc])) < _CONSTRAINT_DONE and decrease <= _STANCE_DONE * current:
+        # Converged enough: constraints far inside tolerance, the stance tier no longer changing.
+        stance_new = 0.5 * float(r[nc:] @ r[nc:])
+        settled = abs(stance - stance_new) <= _STANCE_DONE * stance_new
+        if np.max(np.abs(r[:nc])) < _CONSTRAINT_DONE and settled:
             break
+        stance = stance_new
     cost = 0.5 * float(r @ r)
     x = unpack(q, scales)
     limits = [
