@@ -1,6 +1,41 @@
 """Generic vehicle against the positioned pedestrian: head contact time, trajectories, contact forces.
 
 Procedure sections 4 to 6. Package data: ``data/gv_profiles.toml``, the representative GV midsection profiles.
+
+>>> from pedcert.impact import GenericVehicle, simulate
+>>> from pedcert.posture import posture_targets, solve_posture
+>>> result = simulate(GenericVehicle.load("FC"), solve_posture(posture_targets("THUMS", 3)), 40 / 3.6)
+>>> result.hct  # [s]  # doctest: +SKIP
 """
 
-__all__: list[str] = []
+from pedcert.impact.errors import ImpactInputError, SimulationUnstableError
+from pedcert.impact.integrator import ENERGY_TERMS, IntegratorSettings
+from pedcert.impact.isomme import IsoMmeMissingError, read_isomme, write_isomme
+from pedcert.impact.joint_resistance import JointResistance
+from pedcert.impact.result import ImpactResult, load_run
+from pedcert.impact.simulation import CALIBRATION, DEFAULT_DT, OUTPUT_DT, HeadImpactWarning, simulate
+from pedcert.impact.system import SENSORS
+from pedcert.impact.vehicle import CATEGORIES, FOAM_REGIONS, RIGID_REGIONS, GenericVehicle
+
+__all__ = [
+    "CALIBRATION",
+    "CATEGORIES",
+    "DEFAULT_DT",
+    "ENERGY_TERMS",
+    "FOAM_REGIONS",
+    "OUTPUT_DT",
+    "RIGID_REGIONS",
+    "SENSORS",
+    "GenericVehicle",
+    "HeadImpactWarning",
+    "ImpactInputError",
+    "ImpactResult",
+    "IntegratorSettings",
+    "IsoMmeMissingError",
+    "JointResistance",
+    "SimulationUnstableError",
+    "load_run",
+    "read_isomme",
+    "simulate",
+    "write_isomme",
+]

@@ -1,0 +1,195 @@
+"""simulate(): validation against the HCT table, dt study, energy account, outputs, run folder, ISO-MME."""
+
+from __future__ import annotations
+
+import csv
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from pedcert.errors import InputError
+from pedcert.impact import (
+    CALIBRATION,
+    DEFAULT_DT,
+    SENSORS,
+    GenericVehicle,
+    HeadImpactWarning,
+    ImpactResult,
+    load_run,
+    simulate,
+)
+from pedcert.posture import posture_targets, solve_posture
+
+#: Procedure section 6: HCT [s] of THUMS, posture 3, FC, friction 0.3.
+REFERENCE_HCT = {30: 0.1733, 40: 0.1390, 50: 0.1150}
+
+
+@pytest.fixture(scope="module")
+def posture():
+    return solve_posture(posture_targets("THUMS", 3))
+
+
+@pytest.fixture(scope="module")
+def fc():
+    return GenericVehicle.load("FC")
+
+
+@pytest.fixture(scope="module")
+def hct_runs(posture, fc):
+    """FC, THUMS posture 3, each speed, stopped 3 ms after head impact."""
+    return {kmh: simulate(fc, posture, kmh / 3.6, stop_after_head_impact=0.003) for kmh in REFERENCE_HCT}
+
+
+@pytest.fixture(scope="module")
+def full_run(posture, fc):
+    """FC 40 km/h over the full 250 ms."""
+    return simulate(fc, posture, 40 / 3.6)
+
+
+def test_hct_within_5_percent_of_the_calibration_table(hct_runs):
+    for kmh, reference in REFERENCE_HCT.items():
+        result = hct_runs[kmh]
+        assert result.head_impact, f"{kmh=}"
+        assert result.hct == pytest.approx(reference, rel=0.05), f"{kmh=} hct={result.hct * 1e3:.1f} ms"
+
+
+def test_hct_falls_with_speed(hct_runs):
+    hct = [hct_runs[kmh].hct for kmh in sorted(hct_runs)]
+    assert hct[0] > hct[1] > hct[2], hct
+
+
+def test_calibration_is_documented():
+    for name, entry in CALIBRATION.items():
+        assert {"value", "unit", "what", "how"} <= set(entry), name
+
+
+def test_halving_dt_changes_hct_by_less_than_half_a_millisecond(posture, fc, hct_runs):
+    fine = simulate(fc, posture, 40 / 3.6, dt=DEFAULT_DT / 2, stop_after_head_impact=0.001)
+    coarse = hct_runs[40]
+    assert abs(fine.hct - coarse.hct) < 0.5e-3, f"HCT {coarse.hct * 1e3:.2f} ms vs {fine.hct * 1e3:.2f} ms"
+
+
+def test_energy_balance_error_below_2_percent(full_run):
+    # Relative to the pedestrian's kinetic energy relative to the vehicle (1/2 m v0^2, 4.6 kJ): much stricter
+    # than relative to the system's kinetic energy (96 kJ, dominated by the vehicle).
+    assert full_run.energy_error_fraction < 0.02, full_run.summary()["energy_error_percent"]
+    energy = dict(zip(full_run.energy_terms, full_run.energy[-1], strict=True))
+    assert energy["work_foam"] < 0 and energy["work_friction"] < 0 and energy["work_joint_damping"] < 0
+    assert energy["kinetic"] < full_run.initial_kinetic_energy  # the vehicle lost energy to the pedestrian
+    stored = energy["kinetic"] + energy["potential"] + energy["joint_spring"]
+    works = energy["work_foam"] + energy["work_contact_normal"] + energy["work_friction"]
+    total = stored - works - energy["work_joint_damping"]
+    initial = full_run.energy[0, 0] + full_run.energy[0, 1] + full_run.energy[0, 2]
+    assert total - initial == pytest.approx(energy["balance_error"], abs=1e-6)
+
+
+def test_outputs_of_a_run(full_run, posture):
+    r = full_run
+    assert r.time[1] - r.time[0] == pytest.approx(1e-4)  # output every 0.1 ms although dt = 0.2 ms
+    assert r.time[-1] == pytest.approx(0.25)
+    assert r.sensors == SENSORS and r.trajectories.shape == (len(r.time), len(SENSORS), 3)
+    assert r.c_time == pytest.approx(DEFAULT_DT)  # the bumper force starts with the first step
+    assert r.h_time is not None and r.h_time_acceleration is not None
+    assert abs(r.h_time - r.h_time_acceleration) < 2e-3
+    # Stationary-vehicle view: the head moved back over the vehicle, by more than the vehicle moved... less.
+    hc = r.sensor("HC")
+    assert hc[-1, 0] < hc[0, 0] - 1.0
+    assert r.vehicle_displacement[-1] == pytest.approx(np.trapezoid(r.vehicle_speed, r.time), rel=1e-3)
+    assert r.vehicle_speed[-1] < r.speed  # not braking, but it pushed the pedestrian
+    x, z = r.head_impact_point
+    assert -2.0 < x < -1.0 and 0.8 < z < 1.4, r.head_impact_point
+    assert 1.6 < r.head_wad < 2.6
+    assert 0.5 * r.speed < r.head_impact_speed < 1.2 * r.speed
+    assert 0 < r.head_impact_normal_speed <= r.head_impact_speed + 1e-9
+    assert np.max(r.force("bumper")) > 1e3 and np.max(r.head_force) > 0
+    k = int(np.argmax(r.head_force > 0))
+    assert r.time[k] == pytest.approx(r.h_time, abs=r.dt)
+    with pytest.raises(ValueError, match="read-only"):
+        r.trajectories[0, 0, 0] = 1.0
+    summary = r.summary()
+    json.dumps(summary)
+    assert summary["hct_ms"] == pytest.approx(r.hct * 1e3)
+    assert summary["speed_kmh"] == pytest.approx(40.0)
+
+
+def test_run_folder_round_trip(full_run, tmp_path):
+    folder = full_run.save(tmp_path / "run")
+    loaded = load_run(folder)
+    assert isinstance(loaded, ImpactResult)
+    assert loaded.summary() == full_run.summary()
+    np.testing.assert_array_equal(loaded.trajectories, full_run.trajectories)
+    with open(folder / "trajectories.csv") as stream:
+        header = next(csv.reader(stream))
+    assert header[:4] == ["time_ms", "HC_x_mm", "HC_y_mm", "HC_z_mm"]
+    with open(folder / "contact_forces.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    assert len(rows) == len(full_run.time)
+    assert float(rows[-1]["time_ms"]) == pytest.approx(250.0)
+    assert {"force_bumper_kN", "force_total_kN", "force_head_kN", "head_acc_g"} <= set(rows[0])
+    with pytest.raises(InputError, match=r"summary\.json"):
+        load_run(tmp_path)
+
+
+def test_isomme_data_set_reads_back(full_run, tmp_path):
+    pytest.importorskip("pyisomme", reason="pyisomme is installed with pip --no-deps (see impact/isomme.py)")
+    from pedcert.impact import read_isomme, write_isomme
+
+    write_isomme(full_run, tmp_path / "iso")
+    channels = read_isomme(tmp_path / "iso")
+    t, hc_x, unit = channels["D0HEADCG00VHDSX0"]
+    np.testing.assert_allclose(t, full_run.time, atol=1e-9)
+    np.testing.assert_allclose(hc_x, full_run.sensor("HC")[:, 0], atol=1e-5)
+    assert unit == "m"
+    _, bumper, _ = channels["10VEHC020000FOR0"]
+    np.testing.assert_allclose(bumper, full_run.force("bumper"), rtol=1e-5, atol=1e-3)
+    assert "D0HEADCG00VHACR0" in channels and "10VEHCCG0000VEX0" in channels
+
+
+def test_missing_pyisomme_names_the_install_line(full_run, tmp_path, monkeypatch):
+    import builtins
+
+    from pedcert.impact.isomme import INSTALL_LINE, IsoMmeMissingError, write_isomme
+
+    real_import = builtins.__import__
+
+    def no_pyisomme(name, *args, **kwargs):
+        if name == "pyisomme":
+            raise ImportError("No module named 'pyisomme'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_pyisomme)
+    with pytest.raises(IsoMmeMissingError, match="--no-deps pyisomme") as info:
+        write_isomme(full_run, tmp_path / "iso")
+    assert INSTALL_LINE in str(info.value) and isinstance(info.value, InputError)
+    assert not (tmp_path / "iso").exists()
+
+
+def test_no_head_impact_returns_a_result_with_a_warning(posture, fc):
+    with pytest.warns(HeadImpactWarning, match="did not touch"):
+        result = simulate(fc, posture, 40 / 3.6, t_end=0.03)
+    assert result.hct is None and not result.head_impact
+    assert result.summary()["hct_ms"] is None and result.warnings
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"speed": -1.0}, "speed"),
+        ({"speed": 40.0 * 3.6}, "speed"),
+        ({"t_end": 0.0}, "t_end"),
+        ({"dt": 0.01}, "time step"),
+        ({"friction": -0.1}, "friction"),
+    ],
+)
+def test_invalid_inputs_raise_input_errors(posture, fc, kwargs, fragment):
+    args = {"speed": 40 / 3.6} | kwargs
+    speed = args.pop("speed")
+    with warnings.catch_warnings(), pytest.raises(InputError, match=fragment):
+        simulate(fc, posture, speed, **args)
+
+
+def test_posture_must_be_a_posture_result(fc):
+    with pytest.raises(InputError, match="PostureResult"):
+        simulate(fc, np.zeros(43), 10.0)
