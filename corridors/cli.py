@@ -1,0 +1,197 @@
+"""``pedcert corridors build`` and ``pedcert corridors fit``, and the corridors step of ``pedcert demo``."""
+
+from __future__ import annotations
+
+import argparse
+from importlib.resources import as_file, files
+from pathlib import Path
+
+from pedcert.corridors.corridor import (
+    DEFAULT_STEP,
+    Corridor,
+    build_corridors,
+    read_corridors_csv,
+    write_corridors_csv,
+)
+from pedcert.corridors.curves import ForceDeflectionCurve, read_curves
+from pedcert.corridors.errors import CorridorInputError
+from pedcert.corridors.fit import FitResult, fit_region
+from pedcert.corridors.parameters import LOAD_CASES, REGION_LOAD_CASES, REGIONS, published_parameters
+
+__all__ = ["demo", "register"]
+
+SYNTHETIC_NOTE = "SYNTHETIC demo fleet (made-up vehicles, pedcert.corridors/data/make_demo_fleet.py)"
+
+
+def _corridor_table(corridors: dict[str, Corridor]) -> str:
+    lines = [
+        f"{'load case':12}{'vehicles':>9}{'loading pts':>12}{'unloading pts':>14}{'max defl mm':>12}"
+        f"{'peak median kN':>15}"
+    ]
+    for case, c in corridors.items():
+        lines.append(
+            f"{case:12}{len(c.vehicles):>9}{c.loading.deflection.size:>12}{c.unloading.deflection.size:>14}"
+            f"{c.max_deflection * 1e3:>12.1f}{c.peak_median_force * 1e-3:>15.3f}"
+        )
+    return "\n".join(lines)
+
+
+def _step(args: argparse.Namespace) -> float:
+    step = args.step_mm * 1e-3
+    if not 0.01 <= args.step_mm <= 50.0:
+        raise CorridorInputError(
+            "--step-mm out of range", value=args.step_mm, fix="use 0.01 to 50 mm, e.g. 2.5"
+        )
+    return step
+
+
+def _build(args: argparse.Namespace) -> int:
+    curves = read_curves(args.curves)
+    corridors = build_corridors(curves, _step(args), args.min_count)
+    write_corridors_csv(args.output, corridors)
+    print(_corridor_table(corridors))
+    print(f"wrote {args.output}")
+    if args.plot:
+        from pedcert.corridors.plots import plot_corridors, save_figure
+
+        save_figure(plot_corridors(corridors, curves), args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _fit(args: argparse.Namespace) -> int:
+    if bool(args.curves) == bool(args.corridors):
+        raise CorridorInputError(
+            "give either curve files or --corridors, not both or neither",
+            value={"curves": args.curves, "corridors": args.corridors},
+            fix="pedcert corridors fit CURVES... --region R, or --corridors corridors.csv --region R",
+        )
+    curves: list[ForceDeflectionCurve] = []
+    if args.curves:
+        curves = read_curves(args.curves)
+        corridors = build_corridors(curves, _step(args), args.min_count)
+    else:
+        corridors = read_corridors_csv(args.corridors)
+    result = fit_region(args.region, corridors, load_cases=args.load_cases, restarts=args.restarts)
+    print(result.table())
+    if args.output:
+        result.save_json(args.output)
+        print(f"wrote {args.output}")
+    if args.plot:
+        from pedcert.corridors.plots import plot_corridors, save_figure
+
+        chosen = {c.load_case: corridors[c.load_case] for c in result.load_cases}
+        save_figure(plot_corridors(chosen, curves, result, title=f"GV {args.region} fit"), args.plot)
+        print(f"wrote {args.plot}")
+    if args.dyna:
+        from pedcert.corridors.dyna import write_deck
+
+        write_deck(result.parameters, args.dyna)
+        print(f"wrote {args.dyna} (LS-DYNA units kg, mm, ms, GPa)")
+    return 0
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--step-mm",
+        type=float,
+        default=DEFAULT_STEP * 1e3,
+        help="deflection step of the corridor grid [mm] (default: 2.5)",
+    )
+    parser.add_argument(
+        "--min-count",
+        type=int,
+        default=None,
+        help="vehicles a grid point needs to count (default: half the vehicles, rounded up)",
+    )
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``pedcert corridors build`` and ``pedcert corridors fit``."""
+    parser = subparsers.add_parser(
+        "corridors",
+        help="stiffness corridors from impactor curves and the GV foam fit (LS-DYNA export)",
+        description="Build median and min/max corridors from impactor force-deflection curves and fit the "
+        "generic-vehicle foam and interface parameters to them (CasADi, IPOPT).",
+    )
+    nested = parser.add_subparsers(title="corridors commands", dest="corridors_command", metavar="COMMAND")
+    parser.set_defaults(handler=lambda args: (parser.print_help(), 2)[1])
+    build = nested.add_parser(
+        "build",
+        help="median and min/max corridors per load case, written as CSV (mm, kN)",
+        description="Curve files: deflection_mm,force_kN per vehicle and load case, or one long table "
+        f"vehicle,load_case,deflection_mm,force_kN. Load cases: {', '.join(LOAD_CASES)}.",
+    )
+    build.add_argument("curves", nargs="+", metavar="CURVES", help="curve CSV files")
+    build.add_argument(
+        "-o", "--output", default="corridors.csv", help="corridors CSV (default: corridors.csv)"
+    )
+    build.add_argument("--plot", metavar="PNG", help="also plot the corridors to this image")
+    _common(build)
+    build.set_defaults(handler=_build)
+    fit = nested.add_parser(
+        "fit",
+        help="fit a GV region's foam and interface parameters to its corridors",
+        description="Fit with IPOPT (least squares to the medians, corridor as soft constraints), starting "
+        "from a cvxpy pre-fit. Prints parameters with units, RMS and max errors [kN], inside fraction.",
+    )
+    fit.add_argument("curves", nargs="*", metavar="CURVES", help="curve CSV files (or use --corridors)")
+    fit.add_argument("--corridors", metavar="CSV", help="corridors written by 'pedcert corridors build'")
+    fit.add_argument("--region", required=True, choices=REGIONS, help="GV region to fit")
+    fit.add_argument(
+        "--load-cases",
+        nargs="+",
+        choices=LOAD_CASES,
+        metavar="CASE",
+        help="load cases to fit together (default: the region's CL and BC)",
+    )
+    fit.add_argument("--restarts", type=int, default=2, help="deterministic restarts (0-3, default 2)")
+    fit.add_argument("-o", "--output", metavar="JSON", help="write the fit result as JSON")
+    fit.add_argument("--plot", metavar="PNG", help="plot corridors, vehicles and the fitted response")
+    fit.add_argument("--dyna", metavar="K", help="write *MAT_FU_CHANG_FOAM and curves (kg, mm, ms, GPa)")
+    _common(fit)
+    fit.set_defaults(handler=_fit)
+
+
+def demo_fleet_curves() -> list[ForceDeflectionCurve]:
+    """Return the curves of the SYNTHETIC demo fleet shipped in ``data/demo_fleet.csv``."""
+    with as_file(files("pedcert.corridors").joinpath("data", "demo_fleet.csv")) as path:
+        return read_curves([path])
+
+
+def demo(out_dir: Path, context: dict[str, object]) -> str:
+    """Run the corridors step of ``pedcert demo``: demo fleet, corridors, fits, plot and LS-DYNA deck.
+
+    Puts ``context["foam_fits"] = {region: FitResult}`` (regions with load cases) and
+    ``context["foam_parameters"] = {region: FoamParameters}`` (all regions; the grill, which has no load
+    case, keeps its published set).
+    """
+    from pedcert.corridors.dyna import write_deck
+    from pedcert.corridors.plots import plot_corridors, save_figure
+
+    out_dir = Path(out_dir)
+    curves = demo_fleet_curves()
+    corridors = build_corridors(curves)
+    write_corridors_csv(out_dir / "corridors.csv", corridors, note=SYNTHETIC_NOTE)
+    fits: dict[str, FitResult] = {}
+    for region in REGIONS:
+        if REGION_LOAD_CASES[region]:
+            fits[region] = fit_region(region, corridors)
+            fits[region].save_json(out_dir / f"fit_{region}.json")
+    figure = plot_corridors(corridors, curves, fits, title="GV foam fit to the SYNTHETIC demo fleet")
+    save_figure(figure, out_dir / "corridors_fit.png")
+    parameters = {
+        region: fits[region].parameters if region in fits else published_parameters(region)
+        for region in REGIONS
+    }
+    write_deck([parameters[r] for r in REGIONS], out_dir / "gv_foam.k")
+    context["foam_fits"] = fits
+    context["foam_parameters"] = parameters
+    worst = max(f.rms_relative for f in fits.values())
+    inside = min(f.inside_fraction for f in fits.values())
+    seconds = sum(f.wall_time for f in fits.values())
+    return (
+        f"{len(corridors)} corridors of the synthetic demo fleet, {len(fits)} regions fitted in "
+        f"{seconds:.1f} s "
+        f"(worst RMS {worst:.1%} of peak, >= {inside:.0%} inside); gv_foam.k, corridors_fit.png"
+    )
