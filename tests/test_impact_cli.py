@@ -1,0 +1,71 @@
+"""``pedcert impact`` and the impact step of ``pedcert demo``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pedcert import cli
+from pedcert.impact import load_run
+from pedcert.impact.cli import demo
+from pedcert.posture import posture_targets, solve_posture
+
+
+@pytest.fixture(scope="module")
+def posture():
+    return solve_posture(posture_targets("THUMS", 3))
+
+
+@pytest.fixture(scope="module")
+def posture_file(posture, tmp_path_factory):
+    path = tmp_path_factory.mktemp("posture") / "thums3.json"
+    posture.save_json(path)
+    return path
+
+
+def test_impact_command_writes_the_run_folder(posture_file, tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["--posture-file", str(posture_file), "--speed-kmh", "40", "--t-end-ms", "30", "-o", str(out)]
+    code = cli.main(["impact", *argv, "--plot", "--no-isomme", "--dt-ms", "0.2"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "no head impact within 30 ms" in printed and "energy balance error" in printed
+    for name in (
+        "summary.json",
+        "trajectories.csv",
+        "contact_forces.csv",
+        "trajectories.png",
+        "contact_forces.png",
+    ):
+        assert (out / name).is_file(), name
+    assert not (out / "isomme").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["speed_kmh"] == 40.0 and summary["hct_ms"] is None
+    assert load_run(out).t_end == pytest.approx(0.03)
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["--posture", "THUMS"], "MODEL:NUMBER"),
+        (["--vehicle", "TRUCK"], "unknown vehicle category"),
+        (["--speed-kmh", "-5"], "--speed-kmh"),
+        (["--foam-fit", "hood=fit.json"], "REGION=fit.json"),
+        (["--posture-file", "/nonexistent/posture.json"], "posture"),
+    ],
+)
+def test_bad_options_are_one_line_and_exit_2(argv, fragment, tmp_path, capsys):
+    assert cli.main(["impact", *argv, "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and fragment in err, err
+
+
+def test_demo_step_runs_fc_at_40_kmh(posture, tmp_path):
+    context: dict[str, object] = {"posture": posture}
+    line = demo(tmp_path, context)
+    assert line.startswith("FC 40 km/h THUMS:3: HCT ") and "\n" not in line
+    run = load_run(tmp_path / "impact_FC_40kmh")
+    assert run.hct == pytest.approx(0.139, rel=0.05)
+    assert (tmp_path / "impact_FC_40kmh" / "trajectories.png").is_file()
+    assert context["impact_run"].hct == run.hct
