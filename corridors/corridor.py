@@ -342,9 +342,16 @@ def read_corridors_csv(path: str | Path) -> dict[str, Corridor]:
             continue
         bands = []
         for branch in ("loading", "unloading"):
-            table = np.array(data.get((case, branch), np.empty((0, 5))), dtype=float).reshape(-1, 5)
+            table = np.array(data.get((case, branch), np.empty((0, 6))), dtype=float).reshape(-1, 6)
             bands.append(
-                Band(table[:, 0] * 1e-3, table[:, 1] * 1e3, table[:, 2] * 1e3, table[:, 3] * 1e3, table[:, 4])
+                Band(
+                    deflection=table[:, 0] * 1e-3,
+                    median=table[:, 1] * 1e3,
+                    lower=table[:, 2] * 1e3,
+                    upper=table[:, 3] * 1e3,
+                    count=table[:, 4],
+                    turn=table[:, 5] * 1e-3,
+                )
             )
         info = meta.get(case, {})
         corridors[case] = Corridor(

@@ -49,7 +49,6 @@ from pedcert.corridors.parameters import (
     REGIONS,
     FoamParameters,
     published_parameters,
-    region_of_load_case,
 )
 from pedcert.corridors.prefit import prefit
 
@@ -502,7 +501,8 @@ def fit_region(
         One of :data:`pedcert.corridors.REGIONS`.
     corridors
         Corridors to fit together (a sequence, or the dict of :func:`build_corridors`, from which the
-        region's load cases, :data:`REGION_LOAD_CASES`, or ``load_cases`` are taken).
+        region's load cases present, :data:`REGION_LOAD_CASES`, or ``load_cases`` are taken). Any load
+        case may be fitted to any region (the grill has no load case of its own).
     template
         Parameter set giving the offset OF, the density and the pre-fit's indenter radius (default: the
         published set of the region).
@@ -523,7 +523,10 @@ def fit_region(
     if region not in REGIONS:
         raise CorridorInputError("unknown GV region", value=region, fix=f"use one of {', '.join(REGIONS)}")
     if isinstance(corridors, dict):
-        wanted = tuple(load_cases) if load_cases else REGION_LOAD_CASES[region]
+        if load_cases:
+            wanted = tuple(load_cases)
+        else:  # the region's load cases that are present
+            wanted = tuple(case for case in REGION_LOAD_CASES[region] if case in corridors)
         missing = [case for case in wanted if case not in corridors]
         if not wanted or missing:
             raise CorridorInputError(
@@ -536,9 +539,6 @@ def fit_region(
         selected = list(corridors)
     if not selected:
         raise CorridorInputError("no corridors to fit", value=[], fix="pass at least one corridor")
-    for corridor in selected:
-        if region_of_load_case(corridor.load_case) != region and template is None:
-            pass  # fitting a region to another region's load case is allowed (e.g. the grill)
     template = template or published_parameters(region)
     if template.region != region:
         template = replace(template, region=region)

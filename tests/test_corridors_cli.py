@@ -1,0 +1,109 @@
+"""``pedcert corridors build|fit`` and the corridors demo step."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pedcert import cli
+from pedcert.corridors import REGIONS, FitResult, load_fit, read_corridors_csv
+from pedcert.corridors import cli as corridors_cli
+
+FLEET = str(corridors_cli.files("pedcert.corridors").joinpath("data", "demo_fleet.csv"))
+
+
+def test_help_lists_build_and_fit(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["corridors", "--help"])
+    out = capsys.readouterr().out
+    assert "build" in out and "fit" in out
+
+
+def test_build_then_fit_from_the_corridors_file(tmp_path, capsys):
+    corridors = tmp_path / "corridors.csv"
+    assert (
+        cli.main(["corridors", "build", FLEET, "-o", str(corridors), "--plot", str(tmp_path / "c.png")]) == 0
+    )
+    assert "bumper_CL" in capsys.readouterr().out
+    assert set(read_corridors_csv(corridors)) == {
+        "spoiler_CL",
+        "spoiler_BC",
+        "bumper_CL",
+        "bumper_BC",
+        "ble_CL",
+        "ble_BC",
+        "bonnet_CL",
+        "bonnet_BC",
+    }
+    assert (tmp_path / "c.png").stat().st_size > 1000
+    fit_json, deck = tmp_path / "fit.json", tmp_path / "foam.k"
+    code = cli.main(
+        [
+            "corridors",
+            "fit",
+            "--corridors",
+            str(corridors),
+            "--region",
+            "bumper",
+            "-o",
+            str(fit_json),
+            "--dyna",
+            str(deck),
+        ]
+    )
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "T1" in out and "GPa" in out and "inside" in out and "RMS kN" in out
+    result = load_fit(fit_json)
+    assert result.region == "bumper" and json.loads(fit_json.read_text())["format"].startswith("pedcert")
+    assert "*MAT_FU_CHANG_FOAM_LOG_LOG_INTERPOLATION" in deck.read_text()
+
+
+def test_fit_from_curves_with_plot(tmp_path, capsys):
+    plot = tmp_path / "fit.png"
+    code = cli.main(
+        [
+            "corridors",
+            "fit",
+            FLEET,
+            "--region",
+            "bonnet",
+            "--load-cases",
+            "bonnet_CL",
+            "--restarts",
+            "0",
+            "--plot",
+            str(plot),
+        ]
+    )
+    assert code == 0 and plot.stat().st_size > 1000
+    assert "bonnet_CL" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["corridors", "fit", "--region", "bumper"],  # neither curves nor corridors
+        ["corridors", "build", "missing.csv"],
+        ["corridors", "fit", FLEET, "--region", "grill"],  # grill: no load case of its own
+    ],
+)
+def test_errors_are_one_line_and_exit_2(argv, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pedcert: error:") and err.count("\n") == 1 and "fix:" in err
+
+
+def test_demo_step_writes_outputs_and_context(tmp_path):
+    context: dict[str, object] = {}
+    summary = corridors_cli.demo(tmp_path, context)
+    assert "synthetic" in summary and "\n" not in summary
+    fits = context["foam_fits"]
+    assert set(fits) == {"spoiler", "bumper", "bonnet_leading_edge", "bonnet"}
+    assert all(isinstance(f, FitResult) for f in fits.values())
+    assert set(context["foam_parameters"]) == set(REGIONS)
+    for name in ("corridors.csv", "corridors_fit.png", "gv_foam.k", "fit_bumper.json"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert "SYNTHETIC" in (tmp_path / "corridors.csv").read_text().splitlines()[1]

@@ -1,0 +1,139 @@
+"""Calibration: objective gradient vs finite differences, recovery of known parameters, demo-fleet fit."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pedcert.corridors import (
+    REGION_LOAD_CASES,
+    CorridorInputError,
+    ForceDeflectionCurve,
+    build_corridors,
+    fit_region,
+    layer_force,
+    load_fit,
+    published_parameters,
+)
+from pedcert.corridors.cli import demo_fleet_curves
+from pedcert.corridors.fit import FREE_PARAMETERS, _data_blocks, _padded, _to_variables, fit_problem
+from pedcert.corridors.layer_model import layer_config
+from pedcert.corridors.prefit import prefit
+
+FITTED_REGIONS = [region for region, cases in REGION_LOAD_CASES.items() if cases]
+
+
+@pytest.fixture(scope="module")
+def demo_corridors():
+    return build_corridors(demo_fleet_curves())
+
+
+@pytest.fixture(scope="module")
+def demo_fits(demo_corridors):
+    return {region: fit_region(region, demo_corridors) for region in FITTED_REGIONS}
+
+
+def synthetic_curves(params, load_case, d_max, names=("a", "b", "c")):
+    """Noise-free loading and unloading curves of the layer model (identical vehicles)."""
+    d = np.append(np.arange(0.0, d_max, 0.5e-3), d_max)
+    back = d_max - 0.25e-3 * np.arange(1, 41)
+    force = np.concatenate([layer_force(params, d, d), layer_force(params, back, d_max)])
+    return [ForceDeflectionCurve(n, load_case, np.concatenate([d, back]), force) for n in names]
+
+
+def test_objective_gradient_matches_finite_differences(demo_corridors):
+    corridors = [demo_corridors["bumper_CL"], demo_corridors["bumper_BC"]]
+    load, unload = _data_blocks(corridors)
+    problem = fit_problem(16 * -(-load.shape[1] // 16), 8 * -(-unload.shape[1] // 8))
+    data = np.hstack([_padded(load, problem.n_load), _padded(unload, problem.size - problem.n_load)])
+    start = published_parameters("bumper")
+    x0 = _to_variables(start)
+    fixed = np.concatenate([[start.offset], layer_config("bumper"), x0])
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x = x0 + rng.normal(0.0, 0.05, x0.size)
+        s = np.abs(rng.normal(0.0, 0.01, problem.size))
+        grad_x, grad_s = (np.array(g).ravel() for g in problem.gradient(x, s, data, fixed))
+        for i in range(x.size):
+            step = 1e-6 * max(1.0, abs(x[i]))
+            up, down = x.copy(), x.copy()
+            up[i] += step
+            down[i] -= step
+            fd = (
+                float(problem.objective(up, s, data, fixed)) - float(problem.objective(down, s, data, fixed))
+            ) / (2 * step)
+            assert grad_x[i] == pytest.approx(fd, rel=1e-4, abs=1e-9), f"d objective / d {FREE_PARAMETERS[i]}"
+        j = int(np.argmax(s))
+        up, down = s.copy(), s.copy()
+        up[j] += 1e-7
+        down[j] -= 1e-7
+        fd = (
+            float(problem.objective(x, up, data, fixed)) - float(problem.objective(x, down, data, fixed))
+        ) / 2e-7
+        assert grad_s[j] == pytest.approx(fd, rel=1e-5), "d objective / d slack"
+
+
+def test_noise_free_curves_are_recovered_within_2_percent():
+    truth = dataclasses.replace(
+        published_parameters("bumper"),
+        t1=7.0e4,
+        t2=8.5e4,
+        t3=4.0e5,
+        e1=0.28,
+        e2=0.80,
+        thickness=1.7e-3,
+        absorption=0.92,
+    )
+    corridors = build_corridors(synthetic_curves(truth, "bumper_CL", 0.095))
+    result = fit_region("bumper", corridors)
+    assert result.success, result.status
+    for name in ("t1", "t2", "t3", "e1", "e2", "absorption"):
+        fitted, true = getattr(result.parameters, name), getattr(truth, name)
+        assert fitted == pytest.approx(true, rel=0.02), f"{name}: fitted {fitted}, true {true}"
+    # The interface thickness acts only through the load spreading and is weakly determined: the response
+    # is recovered, the thickness to within 10 %.
+    assert result.parameters.thickness == pytest.approx(truth.thickness, rel=0.10)
+    assert result.rms_relative < 2e-3
+
+
+def test_demo_fleet_fit_is_within_3_percent_and_inside(demo_fits):
+    for region, result in demo_fits.items():
+        for case in result.load_cases:
+            assert case.rms_relative < 0.03, (
+                f"{region=} {case.load_case}: RMS {case.rms_relative:.2%} of peak"
+            )
+            assert case.inside_fraction >= 0.95, (
+                f"{region=} {case.load_case}: {case.inside_fraction:.0%} inside"
+            )
+        parameters = result.parameters
+        assert parameters.e1 < parameters.e2
+        assert result.iterations > 0 and result.wall_time > 0.0
+
+
+def test_prefit_is_a_usable_start(demo_corridors):
+    corridors = [demo_corridors["bumper_CL"]]
+    start = prefit(corridors, published_parameters("bumper"))
+    assert start.status == "optimal"
+    assert np.all(np.diff(start.knot_stress) >= -1e-6), "pre-fit stress-strain law must be monotone"
+    c = corridors[0]
+    force = layer_force(start.parameters, c.loading.deflection, 0.0)
+    assert np.sqrt(np.mean((force - c.loading.median) ** 2)) < 0.05 * c.peak_median_force
+
+
+def test_fit_result_json_round_trip(demo_fits, tmp_path):
+    result = demo_fits["bonnet"]
+    back = load_fit(result.save_json(tmp_path / "fit.json"))
+    assert back == result
+    assert "GPa" in result.table() and "bonnet_CL" in result.table()
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(CorridorInputError, match=r"bad\.json"):
+        load_fit(tmp_path / "bad.json")
+
+
+def test_grill_needs_chosen_load_cases(demo_corridors):
+    with pytest.raises(CorridorInputError, match="grill"):
+        fit_region("grill", demo_corridors)
+    result = fit_region("grill", demo_corridors, load_cases=["bumper_CL"], restarts=0)
+    assert result.region == "grill" and result.parameters.offset == published_parameters("grill").offset
