@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import hashlib
 import io
 import json
 import math
@@ -38,6 +39,7 @@ __all__ = [
     "MatrixRow",
     "PostureSpec",
     "case_key",
+    "impact_case",
     "impact_case_params",
     "load_matrix",
     "run_impact_case",
@@ -110,14 +112,27 @@ class PostureSpec:
         extra = " ".join(f"{k}={v:g}" for k, v in sorted(self.overrides.items()))
         return f"{base} {extra}".strip()
 
+    @property
+    def digest(self) -> str | None:
+        """SHA-256 of a solved posture's content (without the solver's statistics), None for a table row."""
+        if self.posture_json is None:
+            return None
+        content = json.loads(self.posture_json)
+        content.pop("solver", None)
+        return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
     def to_params(self) -> dict[str, Any]:
-        """JSON-able form for case params."""
+        """JSON-able form for case params (a solved posture is named by its digest)."""
         params: dict[str, Any] = {"model": self.model, "id": self.posture_id}
         if self.overrides:
             params["overrides"] = {k: float(v) for k, v in sorted(self.overrides.items())}
         if self.posture_json is not None:
-            params["json"] = self.posture_json
+            params["sha256"] = self.digest
         return params
+
+    def payload(self) -> dict[str, Any]:
+        """Return what the worker needs beside the params: the solved posture's JSON text, if any."""
+        return {} if self.posture_json is None else {"posture_json": self.posture_json}
 
 
 def case_key(vehicle: str, speed_kmh: float, suffix: str = "") -> str:
@@ -178,6 +193,11 @@ def _vehicle(category: str, vehicle_file: str | None) -> Any:
     return GenericVehicle.from_toml(vehicle_file, category)
 
 
+def impact_case(key: str, vehicle: str, speed_kmh: float, posture: PostureSpec, **settings: Any) -> Case:
+    """One impact case for :func:`pedcert.impact.sweep.run_sweep` (settings of :func:`impact_case_params`)."""
+    return Case(key, impact_case_params(vehicle, speed_kmh, posture, **settings), posture.payload())
+
+
 @functools.lru_cache(maxsize=32)
 def _posture(key: str) -> Any:
     from pedcert.posture.result import load_posture
@@ -190,6 +210,12 @@ def _posture(key: str) -> Any:
             path = Path(folder) / "posture.json"
             path.write_text(spec["json"], encoding="utf-8")
             return load_posture(path)
+    if "sha256" in spec:
+        raise ImpactInputError(
+            f"case posture {spec['model']}:{spec['id']} is a solved posture "
+            f"(sha256 {spec['sha256'][:12]}...) but its JSON did not reach the worker: "
+            "build cases with impact_case(), which carries it"
+        )
     targets = posture_targets(spec["model"], int(spec["id"]))
     if spec.get("overrides"):
         targets = targets.with_values(**spec["overrides"])
@@ -201,7 +227,10 @@ def run_impact_case(params: Mapping[str, Any]) -> Any:
     from pedcert.impact.simulation import simulate
 
     vehicle = _vehicle(params["vehicle"], params.get("vehicle_file"))
-    posture = _posture(json.dumps(params["posture"], sort_keys=True))
+    spec = dict(params["posture"])
+    if params.get("posture_json") is not None:
+        spec["json"] = params["posture_json"]
+    posture = _posture(json.dumps(spec, sort_keys=True))
     dt = None if params.get("dt_ms") is None else 1e-3 * float(params["dt_ms"])
     return simulate(
         vehicle,
@@ -415,8 +444,11 @@ def run_matrix(
     workers: int | None = None,
     progress: bool = True,
     plots: bool = True,
+    mismatch: str = "error",
 ) -> MatrixResult:
     """Run the load-case matrix (resumable, see :func:`pedcert.impact.sweep.run_sweep`) and write its outputs.
+
+    ``mismatch="recompute"`` replaces finished cases computed with other settings instead of stopping.
 
     Returns
     -------
@@ -430,7 +462,8 @@ def run_matrix(
     cases = []
     for vehicle in vehicles:
         for speed in speeds_kmh:
-            params = impact_case_params(
+            case = impact_case(
+                case_key(vehicle, float(speed)),
                 vehicle,
                 float(speed),
                 posture,
@@ -441,7 +474,7 @@ def run_matrix(
                 dt_ms=dt_ms,
                 options=options,
             )
-            cases.append(Case(case_key(vehicle, float(speed)), params))
+            cases.append(case)
     sweep = run_sweep(
         run_impact_case,
         cases,
@@ -452,6 +485,7 @@ def run_matrix(
         workers=workers,
         progress=progress,
         description="load cases",
+        mismatch=mismatch,
     )
     result = _collect(out, [(c.params["vehicle"], c.params["speed_kmh"]) for c in cases], sweep)
     _write_tables(out, result.rows)

@@ -216,11 +216,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 # ----------------------------------------------------------------------------------------------------------
 
 
-def _images(folder: Path, exclude: Path | None = None) -> list[Path]:
-    if not folder.is_dir():
-        return []
-    found = sorted(p for p in folder.rglob("*.png") if not p.name.startswith("."))
-    return [p for p in found if exclude is None or exclude not in p.parents]
+def _step_images(out_dir: Path, exclude: Path) -> dict[str, list[Path]]:
+    """PNGs the earlier demo steps wrote, by step: in a folder named after it or with its name in the file."""
+    steps = {"corridors": ("corridor", "foam", "fit"), "posture": ("posture",), "impact": ("impact", "run")}
+    found: dict[str, list[Path]] = {step: [] for step in (*steps, "other")}
+    for path in sorted(out_dir.rglob("*.png")):
+        if path.name.startswith(".") or exclude in path.parents:
+            continue
+        parts = [p.lower() for p in path.relative_to(out_dir).parts]
+        step = next(
+            (s for s, keys in steps.items() if any(k in part for part in parts for k in keys)), "other"
+        )
+        found[step].append(path)
+    return found
 
 
 def _foam_table(fits: Any) -> Any:
@@ -279,6 +287,7 @@ def demo(out_dir: Path, context: dict[str, object]) -> str:
         speeds_kmh=DEMO_SPEEDS_KMH,
         posture=spec,
         options=DEMO_OPTIONS,
+        mismatch="recompute",
         workers=os.cpu_count(),
         progress=False,
     )
@@ -298,7 +307,8 @@ def demo(out_dir: Path, context: dict[str, object]) -> str:
     corridor_blocks: list[Any] = []
     if context.get("foam_fits"):
         corridor_blocks.append(_foam_table(context["foam_fits"]))
-    for path in _images(out_dir / "corridors"):
+    images = _step_images(out_dir, matrix_dir)
+    for path in images["corridors"]:
         corridor_blocks.append(Image.from_file(path, f"corridors: {path.stem.replace('_', ' ')}"))
     if not corridor_blocks:
         corridor_blocks.append(Text("The corridors step wrote no plots in this run.", css_class="warn"))
@@ -306,8 +316,8 @@ def demo(out_dir: Path, context: dict[str, object]) -> str:
 
     posture_blocks: list[Any] = [Text(f"Posture {spec.label}.")]
     if posture is not None and hasattr(posture, "table"):
-        posture_blocks.append(Text(str(posture.table())))
-    for path in _images(out_dir / "posture"):
+        posture_blocks.append(Text(str(posture.table()), preformatted=True))
+    for path in images["posture"]:
         posture_blocks.append(Image.from_file(path, f"posture: {path.stem.replace('_', ' ')}"))
     sections.append(Section("Posture", posture_blocks))
 
@@ -330,14 +340,12 @@ def demo(out_dir: Path, context: dict[str, object]) -> str:
     matrix_blocks.append(Image.from_file(matrix_dir / "trajectories.png", "sensor trajectories per case"))
     sections.append(Section("Load-case matrix", matrix_blocks))
 
-    impact_images = _images(out_dir / "impact")
-    if impact_images:
-        sections.append(
-            Section(
-                "Single run: FC at 40 km/h",
-                [Image.from_file(p, p.stem.replace("_", " ")) for p in impact_images],
-            )
-        )
+    if images["impact"]:
+        blocks = [Image.from_file(p, p.stem.replace("_", " ")) for p in images["impact"]]
+        sections.append(Section("Single run: FC at 40 km/h", blocks))
+    if images["other"]:
+        blocks = [Image.from_file(p, str(p.relative_to(out_dir))) for p in images["other"]]
+        sections.append(Section("Further plots of the demo", blocks))
     if matrix.sweep.failures:
         sections.append(Section("Failures", [Text(matrix.sweep.summary(), css_class="warn")]))
     report = write_report(

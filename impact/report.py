@@ -33,6 +33,7 @@ th { background: #f0f0f0; } td:first-child, th:first-child { text-align: left; }
 figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption, .caption { color: #555; font-size: .9em; }
 .meta { color: #666; font-size: .85em; } .warn { color: #a40; }
+pre { background: #f7f7f7; padding: .6em; overflow-x: auto; font-size: .85em; }
 """
 
 
@@ -42,15 +43,20 @@ class ReportInputError(InputError):
 
 @dataclass(frozen=True)
 class Text:
-    """A paragraph of plain text (escaped); ``css_class="warn"`` highlights it."""
+    """A paragraph of plain text (escaped).
+
+    ``css_class="warn"`` highlights it; ``preformatted`` keeps line breaks and alignment (terminal tables).
+    """
 
     text: str
     css_class: str = ""
+    preformatted: bool = False
 
     def html(self) -> str:
         """Render as HTML."""
         cls = f' class="{html.escape(self.css_class)}"' if self.css_class else ""
-        return f"<p{cls}>{html.escape(self.text)}</p>"
+        tag = "pre" if self.preformatted else "p"
+        return f"<{tag}{cls}>{html.escape(self.text)}</{tag}>"
 
 
 @dataclass(frozen=True)

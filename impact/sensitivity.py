@@ -33,7 +33,7 @@ from pedcert.impact.matrix import (
     PostureSpec,
     _row_from_summary,
     case_key,
-    impact_case_params,
+    impact_case,
     run_impact_case,
     save_impact_result,
 )
@@ -171,18 +171,18 @@ class SensitivityResult:
         )
 
 
-def _case_params(base: dict[str, Any], variation: Variation | None, value: Any) -> dict[str, Any]:
-    params = json.loads(json.dumps(base))
-    if variation is None:
-        return params
+def _varied(base: Case, key: str, variation: Variation, value: Any) -> Case:
+    params = json.loads(json.dumps(dict(base.params)))
+    payload = dict(base.payload)
     if variation.name == "posture":
         params["posture"] = value.to_params()
         params["posture_label"] = value.label
+        payload = value.payload()
     elif variation.name in _NUMERIC:
         params[_NUMERIC[variation.name]] = float(value)
     else:
         params["options"][variation.name.split(".", 1)[1]] = value
-    return params
+    return Case(key, params, payload)
 
 
 def run_sensitivity(
@@ -208,10 +208,12 @@ def run_sensitivity(
     if not variations:
         raise ImpactInputError("nothing to vary: give at least one --vary NAME=VALUES")
     out = Path(out_dir)
-    base = impact_case_params(
+    base_posture = posture or PostureSpec()
+    base = impact_case(
+        case_key(vehicle, speed_kmh, "baseline"),
         vehicle,
         speed_kmh,
-        posture or PostureSpec(),
+        base_posture,
         vehicle_file=vehicle_file,
         friction=friction,
         ground_friction=ground_friction,
@@ -223,19 +225,19 @@ def run_sensitivity(
     cases: list[Case] = []
     plan: list[tuple[str, str, str]] = []  # (parameter, value label, case key)
 
-    def add(parameter: str, label: str, params: dict[str, Any], suffix: str) -> None:
-        identity = json.dumps(params, sort_keys=True)
+    def add(parameter: str, label: str, case: Case) -> None:
+        identity = json.dumps(dict(case.params), sort_keys=True)
         if identity not in by_params:
-            key = case_key(vehicle, speed_kmh, re.sub(r"[^A-Za-z0-9._=+-]", "-", suffix))
-            by_params[identity] = key
-            cases.append(Case(key, params))
+            by_params[identity] = case.key
+            cases.append(case)
         plan.append((parameter, label, by_params[identity]))
 
-    add("baseline", (posture or PostureSpec()).label, base, "baseline")
+    add("baseline", base_posture.label, base)
     for variation in variations:
         for value in variation.values:
             label = variation.label(value)
-            add(variation.name, label, _case_params(base, variation, value), f"{variation.name}={label}")
+            suffix = re.sub(r"[^A-Za-z0-9._=+-]", "-", f"{variation.name}={label}")
+            add(variation.name, label, _varied(base, case_key(vehicle, speed_kmh, suffix), variation, value))
     sweep = run_sweep(
         run_impact_case,
         cases,

@@ -81,10 +81,15 @@ class Case:
     params : Mapping[str, Any]
         The case function's only argument; must be JSON-able (it is stored in ``case.json`` and compared on
         resume) and picklable (it travels to the worker). Units as the case function documents them.
+    payload : Mapping[str, Any]
+        Bulky inputs merged into ``params`` for the case function only, neither stored nor compared on resume
+        (a solved posture's JSON text, say): put a digest of them into ``params`` so that resume still tells
+        different inputs apart.
     """
 
     key: str
     params: Mapping[str, Any] = field(default_factory=dict)
+    payload: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.key, str) or not _KEY.match(self.key):
@@ -299,18 +304,28 @@ def _describe(executor: cf.Executor) -> str:
     return type(executor).__name__
 
 
-def _finished(case_dir: Path, case: Case) -> dict[str, Any] | None:
-    """Read the record of a finished case folder (None if absent); other params are an error."""
+def _short(value: Any, width: int = 40) -> str:
+    text = json.dumps(value, sort_keys=True)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _finished(case_dir: Path, case: Case, mismatch: str) -> dict[str, Any] | None:
+    """Read the record of a finished case folder (None if absent or to be recomputed)."""
     record_path = case_dir / CASE_FILE
     if not record_path.is_file():
         return None
     record = json.loads(record_path.read_text(encoding="utf-8"))
-    if _normalise(record.get("params", {})) != _normalise(case.params):
-        raise SweepInputError(
-            f"{case_dir} holds case {case.key!r} computed with params {record.get('params')}, not "
-            f"{dict(case.params)}: write to another output folder (-o) or delete {case_dir} to recompute it"
-        )
-    return record
+    old, new = dict(record.get("params", {})), dict(case.params)
+    if _normalise(old) == _normalise(new):
+        return record
+    if mismatch == "recompute":
+        return None
+    changed = sorted(k for k in old.keys() | new.keys() if json.dumps(old.get(k)) != json.dumps(new.get(k)))
+    details = "; ".join(f"{k}: {_short(old.get(k))} then, {_short(new.get(k))} now" for k in changed[:4])
+    raise SweepInputError(
+        f"{case_dir} holds case {case.key!r} computed with other settings ({details}): write to another "
+        f"output folder (-o) or delete {case_dir} to recompute it"
+    )
 
 
 def _store(
@@ -374,6 +389,7 @@ def run_sweep(
     workers: int | None = None,
     progress: bool = True,
     description: str = "cases",
+    mismatch: str = "error",
 ) -> SweepResult:
     """Run ``function(case.params)`` for every case not finished yet, saving each result as it completes.
 
@@ -397,6 +413,9 @@ def run_sweep(
         Show a tqdm progress bar on stderr.
     description : str
         The progress bar's label.
+    mismatch : str
+        What to do with a finished case folder whose params differ from the case's: ``"error"`` (default,
+        :class:`SweepInputError` naming the differences) or ``"recompute"`` (replace it).
 
     Returns
     -------
@@ -404,6 +423,8 @@ def run_sweep(
         One outcome per case; failures are listed, not raised (see :meth:`SweepResult.raise_if_failed`).
     """
     start = time.perf_counter()
+    if mismatch not in ("error", "recompute"):
+        raise SweepInputError(f"mismatch={mismatch!r}: use 'error' or 'recompute'")
     cases = list(cases)
     keys = [c.key for c in cases]
     duplicates = sorted({k for k in keys if keys.count(k) > 1})
@@ -418,7 +439,7 @@ def run_sweep(
     outcomes: dict[str, CaseOutcome] = {}
     pending: list[Case] = []
     for case in cases:
-        record = _finished(cases_dir / case.key, case)
+        record = _finished(cases_dir / case.key, case, mismatch)
         if record is None:
             pending.append(case)
         else:
@@ -457,9 +478,9 @@ def _execute(
     from tqdm.auto import tqdm
 
     outcomes: dict[str, CaseOutcome] = {}
-    futures: dict[cf.Future, Case] = {
-        executor.submit(_run_case, function, case.params): case for case in pending
-    }
+    futures: dict[cf.Future, Case] = {}
+    for case in pending:
+        futures[executor.submit(_run_case, function, {**case.params, **case.payload})] = case
     try:
         with tqdm(
             total=len(pending), desc=description, unit="case", disable=not progress, leave=False

@@ -36,11 +36,11 @@ from pedcert.impact.matrix import (
     PostureSpec,
     _row_from_summary,
     case_key,
-    impact_case_params,
+    impact_case,
     run_impact_case,
     save_impact_result,
 )
-from pedcert.impact.sweep import Case, SweepResult, run_sweep
+from pedcert.impact.sweep import SweepResult, run_sweep
 
 __all__ = ["HctDistribution", "PostureTolerances", "UncertaintyResult", "run_uncertainty", "sample_postures"]
 
@@ -203,19 +203,17 @@ def run_uncertainty(
     out = Path(out_dir)
     samples = sample_postures(n, posture, tolerances, seed)
     cases = [
-        Case(
+        impact_case(
             case_key(vehicle, speed_kmh, f"sample{k:04d}"),
-            impact_case_params(
-                vehicle,
-                speed_kmh,
-                spec,
-                vehicle_file=vehicle_file,
-                friction=friction,
-                ground_friction=ground_friction,
-                t_end_ms=t_end_ms,
-                dt_ms=dt_ms,
-                options=options,
-            ),
+            vehicle,
+            speed_kmh,
+            spec,
+            vehicle_file=vehicle_file,
+            friction=friction,
+            ground_friction=ground_friction,
+            t_end_ms=t_end_ms,
+            dt_ms=dt_ms,
+            options=options,
         )
         for k, spec in enumerate(samples)
     ]

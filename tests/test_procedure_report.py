@@ -57,3 +57,8 @@ def test_images_must_be_png(tmp_path):
     with pytest.raises(ReportInputError, match="blocks must be Text, Table or Image"):
         Section("bad", ["just a string"])
     assert "<figure>" in render_report("t", [Section("s", [_figure_png()])])
+
+
+def test_preformatted_text_keeps_alignment():
+    page = render_report("t", [Section("s", [Text("a    b\n<c>", preformatted=True)])])
+    assert "<pre>a    b\n&lt;c&gt;</pre>" in page

@@ -127,7 +127,7 @@ def test_failing_case_is_recorded_and_the_others_go_on(tmp_path):
         result.raise_if_failed()
     # Fixed and rerun: only the failed case is computed, and its failure record goes away.
     cases[1] = Case(cases[1].key, {**cases[1].params, "fail": False})
-    with pytest.raises(SweepInputError, match="computed with params"):
+    with pytest.raises(SweepInputError, match="computed with other settings"):
         run_sweep(oscillator_case, [Case(cases[0].key, {"k": 1.0})], tmp_path, workers=1, progress=False)
     cases[1] = Case(cases[1].key, {k: v for k, v in cases[1].params.items() if k != "fail"})
     again = run_sweep(oscillator_case, cases, tmp_path, workers=1, progress=False)
@@ -178,6 +178,30 @@ def test_a_sweep_killed_part_way_resumes_without_recomputing_finished_cases(tmp_
     for case in _cases(n_cases):
         got = load_json_result(cases_dir / case.key)["peak"]
         np.testing.assert_equal(got, oscillator_case(case.params)["peak"], err_msg=f"peak of {case.key}")
+
+
+def test_payload_reaches_the_function_but_not_the_record_and_mismatch_policy(tmp_path):
+    case = Case("k1", {"k": 100.0, "c": 2.0, "digest": "abc"}, payload={"v0": 3.0})
+    expected = oscillator_case({**case.params, "v0": 3.0})["peak"]
+    with cf.ThreadPoolExecutor(1) as pool:
+        first = run_sweep(oscillator_case, [case], tmp_path, executor=pool, progress=False)
+        assert load_json_result(first.folders["k1"])["peak"] == expected
+        record = json.loads((tmp_path / "cases" / "k1" / "case.json").read_text())
+        assert "v0" not in record["params"]
+        # Same params, other payload: resumed (the digest in params is what identifies the inputs).
+        same = run_sweep(
+            oscillator_case, [Case("k1", case.params, {"v0": 9.0})], tmp_path, executor=pool, progress=False
+        )
+        assert same.outcomes[0].status == "resumed"
+        changed = Case("k1", {**case.params, "digest": "def"}, payload={"v0": 1.0})
+        with pytest.raises(SweepInputError, match='digest: "abc" then, "def" now'):
+            run_sweep(oscillator_case, [changed], tmp_path, executor=pool, progress=False)
+        redone = run_sweep(
+            oscillator_case, [changed], tmp_path, executor=pool, progress=False, mismatch="recompute"
+        )
+    assert redone.outcomes[0].status == "done"
+    got = load_json_result(redone.folders["k1"])["peak"]
+    assert got == oscillator_case({**changed.params, "v0": 1.0})["peak"]
 
 
 @pytest.mark.parametrize("key", ["", "a/b", "../x", ".hidden", "a b"])
