@@ -61,6 +61,7 @@ __all__ = [
     "evaluate_fit",
     "fit_region",
     "load_fit",
+    "start_sets",
 ]
 
 #: Parameters the fit adjusts, in the order of the variable vector (stiffnesses and TH in log).
@@ -91,6 +92,10 @@ _IPOPT_OPTIONS = {
     "ipopt.tol": 1e-6,
     "ipopt.acceptable_tol": 1e-4,
     "ipopt.acceptable_iter": 5,
+    # The slacks start at zero, on their bound: a small push and barrier start save iterations.
+    "ipopt.bound_push": 1e-6,
+    "ipopt.bound_frac": 1e-6,
+    "ipopt.mu_init": 1e-4,
 }
 _BLOCK = 16  # problem sizes are rounded up to a multiple of this, so few NLPs are ever built
 
@@ -172,7 +177,7 @@ def fit_problem(n_load: int, n_unload: int) -> FitProblem:
     x, s = ca.SX.sym("x", n_x), ca.SX.sym("s", size)
     data = ca.SX.sym("data", FitProblem.DATA_ROWS, size)
     fixed = ca.SX.sym("fixed", 5 + n_x)  # offset, the layer configuration, the reference variables
-    forces = _forces_expression(x, data, fixed, n_load)
+    forces = ca.cse(_forces_expression(x, data, fixed, n_load))
     reference = fixed[5:]
     median, lower, upper, scale, weight = (data[i, :] for i in range(2, FitProblem.DATA_ROWS))
     slack_weight = SLACK_WEIGHT * (weight + 1e-9)
@@ -484,6 +489,28 @@ def _padded(block: np.ndarray, size: int) -> np.ndarray:
     return np.hstack([block, padding])
 
 
+def start_sets(
+    corridors: Sequence[Corridor],
+    template: FoamParameters,
+    restarts: int = 2,
+    impactor: Impactor = DEFAULT_IMPACTOR,
+) -> list[FoamParameters]:
+    """Return the deterministic starts of a fit: the cvxpy pre-fit, then up to 3 restarts.
+
+    The restarts shift the pre-fit's strains down (E1 x 0.85, E2 x 0.95) and up (x 1.15, x 1.05), then take
+    the template set itself.
+    """
+    first = prefit(corridors, template, impactor).parameters
+    starts = [first]
+    for factor_e1, factor_e2 in ((0.85, 0.95), (1.15, 1.05))[: max(0, min(restarts, 2))]:
+        e1 = min(first.e1 * factor_e1, BOUNDS["e1"][1])
+        e2 = min(max(first.e2 * factor_e2, e1 + 2 * MIN_STRAIN_GAP), BOUNDS["e2"][1])
+        starts.append(replace(first, e1=e1, e2=e2))
+    if restarts >= 3:
+        starts.append(template)
+    return starts
+
+
 def fit_region(
     region: str,
     corridors: Sequence[Corridor] | dict[str, Corridor],
@@ -548,16 +575,9 @@ def fit_region(
     problem = fit_problem(n_load, n_unload)
     size = problem.size
     data = np.hstack([_padded(load_block, n_load), _padded(unload_block, n_unload)])
-    first = prefit(selected, template, impactor).parameters
-    starts = [_to_variables(first)]
+    starts = [_to_variables(p) for p in start_sets(selected, template, restarts, impactor)]
     fixed = np.concatenate([[template.offset], layer_config(region, impactor, True), starts[0]])
     parameters = np.concatenate([data.T.ravel(), fixed])  # ca.vec is column-major
-    for factor_e1, factor_e2 in ((0.85, 0.95), (1.15, 1.05))[: max(0, min(restarts, 2))]:
-        e1 = min(first.e1 * factor_e1, BOUNDS["e1"][1])
-        e2 = min(max(first.e2 * factor_e2, e1 + 2 * MIN_STRAIN_GAP), BOUNDS["e2"][1])
-        starts.append(_to_variables(replace(first, e1=e1, e2=e2)))
-    if restarts >= 3:
-        starts.append(_to_variables(template))
     lbx = np.concatenate([[_bound(name, 0) for name in FREE_PARAMETERS], np.zeros(size)])
     ubx = np.concatenate([[_bound(name, 1) for name in FREE_PARAMETERS], np.full(size, np.inf)])
     lbg = np.concatenate([np.full(2 * size, -np.inf), [MIN_STRAIN_GAP]])

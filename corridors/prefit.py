@@ -77,6 +77,16 @@ def _basis_function() -> ca.Function:
     )
 
 
+@cache
+def _convex_problem(rows: int) -> tuple[cp.Problem, cp.Parameter, cp.Parameter, cp.Variable]:
+    """Return the pre-fit QP for ``rows`` data points, the data as parameters (compiled once, DPP)."""
+    delta = cp.Variable(KNOT_STRAINS.size)
+    matrix, vector = cp.Parameter((rows, KNOT_STRAINS.size)), cp.Parameter(rows)
+    # A light ridge keeps knots the data do not reach at zero slope change (a unique solution).
+    objective = cp.sum_squares(matrix @ delta - vector) + 1e-6 * cp.sum_squares(delta)
+    return cp.Problem(cp.Minimize(objective), [cp.cumsum(delta) >= 0]), matrix, vector, delta
+
+
 def prefit(
     corridors: Sequence[Corridor], template: FoamParameters, impactor: Impactor = DEFAULT_IMPACTOR
 ) -> PrefitResult:
@@ -97,11 +107,9 @@ def prefit(
     shell = 16.0 * np.pi * config[2] * template.thickness**3 / 12.0 / PLATE_RADIUS**2
     target = target - shell * np.concatenate([c.loading.deflection for c in corridors])
     scale = float(np.abs(target).max() / max(np.abs(basis).max(), 1e-300))  # [Pa] per unit of the variable
-    delta = cp.Variable(KNOT_STRAINS.size)
-    residual = cp.multiply(weight, (basis * scale) @ delta - target)
-    # A light ridge keeps knots the data does not reach at zero slope change (a unique solution).
-    ridge = 1e-6 * cp.sum_squares(delta)
-    problem = cp.Problem(cp.Minimize(cp.sum_squares(residual) + ridge), [cp.cumsum(delta) >= 0])
+    problem, matrix, vector, delta = _convex_problem(basis.shape[0])
+    matrix.value = weight[:, None] * basis * scale
+    vector.value = weight * target
     try:
         problem.solve(solver=cp.CLARABEL)
     except cp.SolverError as error:
@@ -126,20 +134,45 @@ def _three_slopes(
 ) -> tuple[float, float, float, float, float]:
     """Closest three-slope law (T1, T2, T3, E1, E2) to a stress curve on [0, reach] (exhaustive search).
 
-    When the data may not reach the compaction strain, ``default_e2`` (beyond ``reach``) is a candidate.
+    Every pair E1 < E2 of knots below ``reach`` is tried (a batch of 3 x 3 least-squares problems); when the
+    data may not reach the compaction strain, E2 = ``default_e2`` (beyond ``reach``, T3 = T2) is tried too.
     """
     samples = np.linspace(0.0, reach, 64)
     values = np.interp(samples, strain, stress)
-    inner = strain[(strain > 0.0) & (strain < reach)]
-    best, best_cost = (1.0, 1.0, 1.0, 0.2, 0.7), np.inf
-    for i, e1 in enumerate(inner):
-        for e2 in (*inner[i + 1 :], max(default_e2, reach)):
-            design = np.column_stack([samples, np.maximum(samples - e1, 0.0), np.maximum(samples - e2, 0.0)])
-            coef, *_ = np.linalg.lstsq(design, values, rcond=None)
-            slopes = np.cumsum(coef)
-            if e2 >= reach:
-                slopes[2] = slopes[1]  # no data beyond E2: keep the secondary slope
-            cost = float(np.sum((design @ coef - values) ** 2))
-            if cost < best_cost and np.all(slopes >= 0.0):
-                best, best_cost = (*map(float, slopes), float(e1), float(min(e2, 0.98))), cost
-    return best
+    knots = strain[(strain > 0.0) & (strain < reach)]
+    ramps = np.maximum(samples[None, :] - knots[:, None], 0.0)  # [knot, sample]
+    i, j = np.triu_indices(knots.size, k=1)
+    gram = np.empty((i.size, 3, 3))
+    gram[:, 0, 0] = samples @ samples
+    gram[:, 0, 1] = gram[:, 1, 0] = ramps[i] @ samples
+    gram[:, 0, 2] = gram[:, 2, 0] = ramps[j] @ samples
+    gram[:, 1, 1] = np.einsum("ks,ks->k", ramps[i], ramps[i])
+    gram[:, 1, 2] = gram[:, 2, 1] = np.einsum("ks,ks->k", ramps[i], ramps[j])
+    gram[:, 2, 2] = np.einsum("ks,ks->k", ramps[j], ramps[j])
+    rhs = np.stack([np.full(i.size, samples @ values), ramps[i] @ values, ramps[j] @ values], axis=1)
+    coef = np.linalg.solve(gram + 1e-12 * np.eye(3) * gram[:, :1, :1], rhs[..., None])[..., 0]
+    cost = (
+        values @ values - 2.0 * np.einsum("kc,kc->k", coef, rhs) + np.einsum("kc,kcd,kd->k", coef, gram, coef)
+    )
+    slopes = np.cumsum(coef, axis=1)
+    candidates = [
+        (float(c), (*map(float, t), float(knots[a]), float(knots[b])))
+        for c, t, a, b in zip(cost, slopes, i, j, strict=True)
+        if np.all(t >= 0.0)
+    ]
+    # E2 beyond the data: two slopes only.
+    e2 = float(min(max(default_e2, reach), 0.98))
+    for a, e1 in enumerate(knots):
+        design = np.column_stack([samples, ramps[a]])
+        two, *_ = np.linalg.lstsq(design, values, rcond=None)
+        t = np.cumsum(two)
+        if np.all(t >= 0.0):
+            residual = design @ two - values
+            candidates.append(
+                (float(residual @ residual), (float(t[0]), float(t[1]), float(t[1]), float(e1), e2))
+            )
+    if not candidates:
+        return (1.0, 1.0, 1.0, 0.2, 0.7)
+    # Ties (a strain that does not matter, e.g. E2 between equal slopes) go to the first candidate.
+    best = min(item[0] for item in candidates)
+    return next(law for cost, law in candidates if cost <= best + 1e-9 * abs(best) + 1e-300)
