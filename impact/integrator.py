@@ -151,15 +151,105 @@ class RawRun:
     v: np.ndarray
 
 
-def _skew_cross(r: np.ndarray, jac: np.ndarray) -> np.ndarray:
-    """Rows of ``r x J`` for each column of the (3, nv) angular Jacobian ``jac``."""
-    return np.array(
-        [
-            r[1] * jac[2] - r[2] * jac[1],
-            r[2] * jac[0] - r[0] * jac[2],
-            r[0] * jac[1] - r[1] * jac[0],
-        ]
+_EX = np.array([1.0, 0.0, 0.0])
+_EY = np.array([0.0, 1.0, 0.0])
+_EZ = np.array([0.0, 0.0, 1.0])
+_ZERO3 = np.zeros(3)
+
+
+def _targets(gaps: np.ndarray, dt: float, settings: IntegratorSettings) -> np.ndarray:
+    """Vectorised :func:`_target`."""
+    gaps = np.asarray(gaps, dtype=float)
+    push = np.minimum(-settings.baumgarte * gaps / dt, settings.max_depenetration_speed)
+    return np.where(gaps >= 0, -gaps / dt, push)
+
+
+def _rows(vector: np.ndarray, n: int) -> np.ndarray:
+    """``vector`` (3,) repeated n times, or an (n, 3) array as it is."""
+    return np.tile(vector, (n, 1)) if vector.ndim == 1 else vector
+
+
+class _Contacts:
+    """The contacts of one step as arrays (one row per contact)."""
+
+    __slots__ = (
+        "bound",
+        "kind",
+        "mu",
+        "normal",
+        "normal_force",
+        "point",
+        "probe",
+        "region",
+        "rigid",
+        "tangent1",
+        "tangent2",
+        "target",
     )
+
+    @classmethod
+    def build(
+        cls, probe, point, normal, tangent1, tangent2, kind, region, rigid, target, mu, bound
+    ) -> _Contacts:
+        n = len(probe)
+        self = cls()
+        self.probe = probe
+        self.point = point
+        self.normal = _rows(normal, n)
+        self.tangent1 = _rows(tangent1, n)
+        self.tangent2 = _rows(tangent2, n)
+        self.kind = np.full(n, kind)
+        self.region = np.full(n, region) if np.ndim(region) == 0 else region
+        self.rigid = np.full(n, rigid)
+        self.target = target
+        self.mu = np.full(n, mu)
+        self.bound = np.full(n, bound) if np.ndim(bound) == 0 else bound
+        self.normal_force = None
+        return self
+
+    @classmethod
+    def concatenate(cls, parts: list[_Contacts]) -> _Contacts:
+        self = cls()
+        for name in cls.__slots__:
+            if name == "normal_force":
+                continue
+            setattr(self, name, np.concatenate([getattr(p, name) for p in parts]))
+        forces = [p.normal_force if p.normal_force is not None else np.zeros(len(p.probe)) for p in parts]
+        self.normal_force = np.concatenate(forces) if any(p.normal_force is not None for p in parts) else None
+        return self
+
+    def jacobian(self, model, data, probes, origins, iv_vehicle: int) -> np.ndarray:
+        """Contact-frame Jacobian rows (n, t1, t2 per contact) of the relative velocity, shape (3C, nv)."""
+        frame_slot = probes.frame_index[self.probe]
+        used = np.unique(frame_slot)
+        stack = np.empty((len(probes.frame_ids), 6, model.nv))
+        for f in used:
+            stack[f] = pin.getFrameJacobian(
+                model, data, probes.frame_ids[f], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+        jf = stack[frame_slot]
+        lever = self.point - origins[frame_slot]
+        lin, ang = jf[:, :3], jf[:, 3:]
+        # Velocity of the contact point: v_o + w x r = v_o - r x w.
+        cross = np.stack(
+            [
+                lever[:, 1, None] * ang[:, 2] - lever[:, 2, None] * ang[:, 1],
+                lever[:, 2, None] * ang[:, 0] - lever[:, 0, None] * ang[:, 2],
+                lever[:, 0, None] * ang[:, 1] - lever[:, 1, None] * ang[:, 0],
+            ],
+            axis=1,
+        )
+        jc = lin - cross
+        jc[self.kind != 0, 0, iv_vehicle] -= 1.0  # relative to the vehicle
+        rows = np.stack(
+            [
+                np.einsum("ck,ckv->cv", self.normal, jc),
+                np.einsum("ck,ckv->cv", self.tangent1, jc),
+                np.einsum("ck,ckv->cv", self.tangent2, jc),
+            ],
+            axis=1,
+        )
+        return rows.reshape(-1, model.nv)
 
 
 def integrate(
@@ -255,7 +345,6 @@ def integrate(
     ke0 = None
     head_time = None
     margin = settings.max_probe_speed * dt + 1e-3
-    e_y = np.array([0.0, 1.0, 0.0])
     # Small dense linear algebra: BLAS threads only add overhead (and contend on shared machines).
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
@@ -263,8 +352,7 @@ def integrate(
             t = k * dt
             pin.computeJointJacobians(model, data, q)
             pin.updateFramePlacements(model, data)
-            mass = pin.crba(model, data, q)
-            mass = np.triu(mass) + np.triu(mass, 1).T
+            mass = pin.crba(model, data, q)  # pin >= 3: the full symmetric matrix
             bias = pin.nonLinearEffects(model, data, q, v)
             kinetic = 0.5 * float(v @ mass @ v)
             potential = float(pin.computePotentialEnergy(model, data, q)) if settings.gravity else 0.0
@@ -310,52 +398,39 @@ def integrate(
             if terms is not None:
                 force = force + terms.torque - terms.damping_torque
                 diag = dt * terms.damping + dt * dt * terms.stiffness
-            contacts_rows: list[np.ndarray] = []
-            targets: list[float] = []
-            mus: list[float] = []
-            rigid: list[bool] = []
-            bounds: list[float] = []
-            keys: list[tuple[int, int]] = []
-            info: list[
-                tuple[int, int, np.ndarray, int]
-            ] = []  # (kind 0 ground / 1 vehicle, region, normal3, probe)
             tau_foam = np.zeros(nv)
             foam_forces = np.zeros((n_regions, 2))
             head_touch = None
+            contacts = None
             if settings.contacts:
                 frames = [data.oMf[f] for f in probes.frame_ids]
                 rot = np.array([f.rotation for f in frames])
                 pos = np.array([f.translation for f in frames])
                 points = probes.world_positions(rot, pos)
-                jac_cache: dict[int, np.ndarray] = {}
-
-                def point_jacobian(i: int, point: np.ndarray, _pos=pos, _cache=jac_cache) -> np.ndarray:
-                    f = int(probes.frame_index[i])
-                    if f not in _cache:
-                        _cache[f] = pin.getFrameJacobian(
-                            model, data, probes.frame_ids[f], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+                parts = []
+                # Ground: normal +z, tangents x and y.
+                gi = np.flatnonzero(points[:, 2] - radius < margin)
+                if len(gi):
+                    gap = points[gi, 2] - radius[gi]
+                    cpt = points[gi].copy()
+                    cpt[:, 2] -= radius[gi]
+                    parts.append(
+                        _Contacts.build(
+                            gi,
+                            cpt,
+                            _EZ,
+                            _EX,
+                            _EY,
+                            0,
+                            -1,
+                            True,
+                            _targets(gap, dt, settings),
+                            settings.ground_friction,
+                            0.0,
                         )
-                    jf = _cache[f]
-                    return jf[:3] - _skew_cross(point - _pos[f], jf[3:])
-
-                # Ground.
-                gap_ground = points[:, 2] - radius
-                for i in np.flatnonzero(gap_ground < margin):
-                    c = points[i].copy()
-                    c[2] -= radius[i]
-                    jc = point_jacobian(int(i), c)
-                    rows = np.array([jc[2], jc[0], jc[1]])
-                    g = float(gap_ground[i])
-                    contacts_rows.append(rows)
-                    targets.append(_target(g, dt, settings))
-                    mus.append(settings.ground_friction)
-                    rigid.append(True)
-                    bounds.append(0.0)
-                    keys.append((int(i), 0))
-                    info.append((0, -1, np.array([0.0, 0.0, 1.0]), int(i)))
+                    )
                 # Vehicle.
-                xv = q[iq_vehicle]
-                rel_x = points[:, 0] - xv
+                rel_x = points[:, 0] - q[iq_vehicle]
                 near = (
                     (rel_x - radius < margin + 0.02)
                     & (points[:, 2] - radius < profile_top + margin)
@@ -368,66 +443,100 @@ def integrate(
                     at_start = (dist.arclength <= 1e-9) & (points[idx, 2] < first_knot[1])
                     at_end = dist.arclength >= profile_length - 1e-9
                     clearance = np.where(at_start | at_end, np.abs(dist.distance) - radius[idx], clearance)
-                    regions = segment_region[dist.segment]
-                    for j in np.flatnonzero(clearance < margin):
-                        i = int(idx[j])
-                        region = int(regions[j])
-                        n2 = dist.normal[j]
-                        normal = np.array([n2[0], 0.0, n2[1]])
-                        tangent2 = np.array([n2[1], 0.0, -n2[0]])
-                        c = points[i] - radius[i] * normal
-                        jc = point_jacobian(i, c)
-                        jc[0, iv_vehicle] -= 1.0
-                        rows = np.array([normal @ jc, e_y @ jc, tangent2 @ jc])
-                        gap = float(clearance[j])
-                        is_head = bool(head_probes[i])
-                        if region_is_foam[region]:
-                            if deflection_region[i] != region:
-                                deflection_region[i] = region
-                                max_deflection[i] = 0.0
-                            depth = -gap
-                            if depth > 0:
-                                max_deflection[i] = max(max_deflection[i], depth)
-                                fn = float(
-                                    layer_force(
-                                        region_params[region],
-                                        depth,
-                                        float(max_deflection[i]),
-                                        impactors[i],
-                                        include_end_stop=False,
+                    hit = np.flatnonzero(clearance < margin)
+                    if len(hit):
+                        vi = idx[hit]
+                        gap = clearance[hit]
+                        regions = segment_region[dist.segment[hit]]
+                        n2 = dist.normal[hit]
+                        normal = np.column_stack([n2[:, 0], np.zeros(len(hit)), n2[:, 1]])
+                        tangent2 = np.column_stack([n2[:, 1], np.zeros(len(hit)), -n2[:, 0]])
+                        cpt = points[vi] - radius[vi, None] * normal
+                        foam_hit = region_is_foam[regions]
+                        # Rigid regions (windscreen, roof).
+                        r_sel = np.flatnonzero(~foam_hit)
+                        if len(r_sel):
+                            parts.append(
+                                _Contacts.build(
+                                    vi[r_sel],
+                                    cpt[r_sel],
+                                    normal[r_sel],
+                                    _EY,
+                                    tangent2[r_sel],
+                                    1,
+                                    regions[r_sel],
+                                    True,
+                                    _targets(gap[r_sel], dt, settings),
+                                    settings.friction,
+                                    0.0,
+                                )
+                            )
+                        f_sel = np.flatnonzero(foam_hit)
+                        if len(f_sel):
+                            fi, fr, depth = vi[f_sel], regions[f_sel], -gap[f_sel]
+                            changed = deflection_region[fi] != fr
+                            max_deflection[fi[changed]] = 0.0
+                            deflection_region[fi] = fr
+                            max_deflection[fi] = np.maximum(max_deflection[fi], depth)
+                            fn = np.zeros(len(f_sel))
+                            for m in np.flatnonzero(depth > 0):
+                                fn[m] = layer_force(
+                                    region_params[fr[m]],
+                                    float(depth[m]),
+                                    float(max_deflection[fi[m]]),
+                                    impactors[fi[m]],
+                                    include_end_stop=False,
+                                )
+                            loaded = np.flatnonzero(fn > 0)
+                            if len(loaded):
+                                sel = f_sel[loaded]
+                                foam = _Contacts.build(
+                                    vi[sel],
+                                    cpt[sel],
+                                    normal[sel],
+                                    _EY,
+                                    tangent2[sel],
+                                    2,
+                                    regions[sel],
+                                    False,
+                                    np.zeros(len(sel)),
+                                    settings.friction,
+                                    settings.friction * fn[loaded] * dt,
+                                )
+                                foam.normal_force = fn[loaded]
+                                parts.append(foam)
+                            stop_gap = region_offset[fr] - depth
+                            stopped = np.flatnonzero(stop_gap < margin)
+                            if len(stopped):
+                                sel = f_sel[stopped]
+                                parts.append(
+                                    _Contacts.build(
+                                        vi[sel],
+                                        cpt[sel],
+                                        normal[sel],
+                                        _EY,
+                                        tangent2[sel],
+                                        3,
+                                        regions[sel],
+                                        True,
+                                        _targets(stop_gap[stopped], dt, settings),
+                                        settings.friction,
+                                        0.0,
                                     )
                                 )
-                                if fn > 0:
-                                    tau_foam += rows[0] * fn
-                                    foam_forces[region] += fn * n2
-                                    if is_head:
-                                        rec_head[k] += fn * n2
-                                    contacts_rows.append(rows)
-                                    targets.append(0.0)
-                                    mus.append(settings.friction)
-                                    rigid.append(False)
-                                    bounds.append(settings.friction * fn * dt)
-                                    keys.append((i, 2))
-                                    info.append((1, region, normal, i))
-                            stop_gap = float(region_offset[region]) - depth
-                            if stop_gap < margin:
-                                contacts_rows.append(rows)
-                                targets.append(_target(stop_gap, dt, settings))
-                                mus.append(settings.friction)
-                                rigid.append(True)
-                                bounds.append(0.0)
-                                keys.append((i, 3))
-                                info.append((1, region, normal, i))
-                        else:
-                            contacts_rows.append(rows)
-                            targets.append(_target(gap, dt, settings))
-                            mus.append(settings.friction)
-                            rigid.append(True)
-                            bounds.append(0.0)
-                            keys.append((i, 1))
-                            info.append((1, region, normal, i))
-                        if is_head and head_touch is None:
-                            head_touch = (dist.closest[j], rows, i)
+                        heads = np.flatnonzero(head_probes[vi])
+                        if len(heads):
+                            head_touch = dist.closest[hit[heads[np.argmin(gap[heads])]]]
+                if parts:
+                    contacts = _Contacts.concatenate(parts)
+                    jac = contacts.jacobian(model, data, probes, pos, iv_vehicle)
+                    if contacts.normal_force is not None:
+                        loaded = contacts.normal_force > 0
+                        tau_foam = jac[0::3][loaded].T @ contacts.normal_force[loaded]
+                        n_xz = contacts.normal[loaded][:, [0, 2]] * contacts.normal_force[loaded, None]
+                        np.add.at(foam_forces, contacts.region[loaded], n_xz)
+                        heads = head_probes[contacts.probe[loaded]]
+                        rec_head[k] += n_xz[heads].sum(axis=0)
             # --- implicit solve
             m_tilde = mass.copy()
             m_tilde[np.diag_indices(nv)] += diag
@@ -435,21 +544,22 @@ def integrate(
             rhs = mass @ v + dt * (force + tau_foam)
             v_free = cho_solve(factor, rhs, check_finite=False)
             impulses = None
-            if contacts_rows:
-                jac = np.vstack(contacts_rows)
+            if contacts is not None:
                 minv_jt = cho_solve(factor, jac.T, check_finite=False)
                 problem = ContactProblem(
                     delassus=jac @ minv_jt,
                     free_velocity=jac @ v_free,
-                    target=np.array(targets),
-                    mu=np.array(mus),
-                    rigid=np.array(rigid),
-                    bound=np.array(bounds),
+                    target=contacts.target,
+                    mu=contacts.mu,
+                    rigid=contacts.rigid,
+                    bound=contacts.bound,
                 )
-                start = np.concatenate([warm.get(key, np.zeros(3)) for key in keys])
+                keys = list(zip(contacts.probe.tolist(), contacts.kind.tolist(), strict=True))
+                start = np.concatenate([warm.get(key, _ZERO3) for key in keys])
                 impulses, _ = solve_pgs(problem, start, max_sweeps=settings.pgs_sweeps)
                 v_new = v_free + minv_jt @ impulses
-                warm = {key: impulses[3 * c : 3 * c + 3] for c, key in enumerate(keys)}
+                lam3 = impulses.reshape(-1, 3)
+                warm = dict(zip(keys, lam3, strict=True))
             else:
                 v_new = v_free
                 warm = {}
@@ -464,19 +574,20 @@ def integrate(
                 friction_work = impulses[1::3] @ u_mid[1::3] + impulses[2::3] @ u_mid[2::3]
                 works[1] += float(normal_work)
                 works[2] += float(friction_work)
-                for c, (kind, region, normal, i) in enumerate(info):
-                    lam = impulses[3 * c : 3 * c + 3] / dt
-                    if kind == 0:
-                        rec_ground[k] += np.array([lam[1], lam[2], lam[0]])
-                    else:
-                        tangent2 = np.array([normal[2], 0.0, -normal[0]])
-                        f3 = lam[0] * normal + lam[1] * e_y + lam[2] * tangent2
-                        rec_region[k, region] += f3[[0, 2]]
-                        if head_probes[i]:
-                            rec_head[k] += f3[[0, 2]]
+                f3 = (
+                    lam3[:, :1] * contacts.normal
+                    + lam3[:, 1:2] * contacts.tangent1
+                    + lam3[:, 2:] * contacts.tangent2
+                ) / dt
+                ground = contacts.kind == 0
+                rec_ground[k] += f3[ground].sum(axis=0)
+                on_vehicle = ~ground
+                np.add.at(rec_region[k], contacts.region[on_vehicle], f3[on_vehicle][:, [0, 2]])
+                heads = on_vehicle & head_probes[contacts.probe]
+                rec_head[k] += f3[heads][:, [0, 2]].sum(axis=0)
             rec_region[k] += foam_forces
             if head_touch is not None:
-                point, rows, _ = head_touch
+                point = head_touch
                 head_frame = system.sensor_frames["HC"]
                 jh = pin.getFrameJacobian(model, data, head_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
                 vel = jh[:3] @ v

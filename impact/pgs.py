@@ -80,47 +80,49 @@ def solve_pgs(
     sweeps : int
         Sweeps done.
     """
-    g = np.ascontiguousarray(problem.delassus)
     m = len(problem.mu)
-    lam = np.zeros(3 * m) if warm_start is None else np.array(warm_start, dtype=float)
-    u = problem.free_velocity + g @ lam
-    cols = [g[:, r].copy() for r in range(3 * m)]
-    pairs = [np.ascontiguousarray(g[:, 3 * i + 1 : 3 * i + 3]) for i in range(m)]
-    diag_n = [max(float(g[3 * i, 3 * i]), 1e-12) for i in range(m)]
+    g = problem.delassus.tolist()  # small problems: plain Python floats beat numpy's per-call overhead
+    lam = [0.0] * (3 * m) if warm_start is None else [float(x) for x in warm_start]
+    u = (problem.free_velocity + problem.delassus @ np.asarray(lam)).tolist()
+    n_rows = 3 * m
+    cols = [[g[i][r] for i in range(n_rows)] for r in range(n_rows)]
     inv_t = []
     for i in range(m):
-        a, b = float(g[3 * i + 1, 3 * i + 1]) + 1e-12, float(g[3 * i + 1, 3 * i + 2])
-        c, d = float(g[3 * i + 2, 3 * i + 1]), float(g[3 * i + 2, 3 * i + 2]) + 1e-12
+        r = 3 * i
+        a, b = g[r + 1][r + 1] + 1e-12, g[r + 1][r + 2]
+        c, d = g[r + 2][r + 1], g[r + 2][r + 2] + 1e-12
         det = a * d - b * c
         inv_t.append((d / det, -b / det, -c / det, a / det))
+    diag_n = [max(g[3 * i][3 * i], 1e-12) for i in range(m)]
     target = problem.target.tolist()
     mu = problem.mu.tolist()
     rigid = problem.rigid.tolist()
     bound = problem.bound.tolist()
-    lam_list = lam.tolist()
+    rows = range(n_rows)
     sweeps = 0
     for sweeps in range(1, max_sweeps + 1):  # noqa: B007 (the count is returned)
         change = 0.0
         for i in range(m):
             r = 3 * i
             if rigid[i]:
-                old_n = lam_list[r]
-                new_n = old_n - (float(u[r]) - target[i]) / diag_n[i]
+                old_n = lam[r]
+                new_n = old_n - (u[r] - target[i]) / diag_n[i]
                 if new_n < 0.0:
                     new_n = 0.0
-                if new_n != old_n:
-                    delta = new_n - old_n
-                    lam_list[r] = new_n
-                    u += cols[r] * delta
+                delta = new_n - old_n
+                if delta != 0.0:
+                    lam[r] = new_n
+                    col = cols[r]
+                    u = [u[k] + col[k] * delta for k in rows]
                     if abs(delta) > change:
                         change = abs(delta)
                 limit = mu[i] * new_n
             else:
                 limit = bound[i]
-            t1, t2 = lam_list[r + 1], lam_list[r + 2]
+            t1, t2 = lam[r + 1], lam[r + 2]
             if limit <= 0.0 and t1 == 0.0 and t2 == 0.0:
                 continue
-            u1, u2 = float(u[r + 1]), float(u[r + 2])
+            u1, u2 = u[r + 1], u[r + 2]
             a, b, c, d = inv_t[i]
             n1 = t1 - (a * u1 + b * u2)
             n2 = t2 - (c * u1 + d * u2)
@@ -131,11 +133,12 @@ def solve_pgs(
                 n2 *= scale
             d1, d2 = n1 - t1, n2 - t2
             if d1 != 0.0 or d2 != 0.0:
-                lam_list[r + 1], lam_list[r + 2] = n1, n2
-                u += pairs[i] @ np.array((d1, d2))
+                lam[r + 1], lam[r + 2] = n1, n2
+                c1, c2 = cols[r + 1], cols[r + 2]
+                u = [u[k] + c1[k] * d1 + c2[k] * d2 for k in rows]
                 delta = max(abs(d1), abs(d2))
                 if delta > change:
                     change = delta
         if change < tolerance:
             break
-    return np.array(lam_list), sweeps
+    return np.array(lam), sweeps

@@ -1,0 +1,102 @@
+"""Benchmark of one impact run against MuJoCo stepping the same human model, in the same run.
+
+pedcert: one 250 ms FC 40 km/h run (THUMS posture 3) with the default time step, wall time of the integration
+(posture solved beforehand, outside the timing). Peer: MuJoCo stepping the same human model (the MJCF of
+:func:`pedcert.impact.mujoco_model.pedestrian_mjcf`: same bodies, inertias and joints) with equivalent
+collision primitives (the posture's spheres, capsules and boxes as geoms) against a ground plane and the
+generic vehicle's front as a rigid body on a slide joint with the test mass (thin boxes along the
+midsection), from the same initial state, for the same simulated time and the same dt (elliptic friction
+cones, friction 0.3, its default Newton solver). The peer has no foam laws, no joint resistance and no
+energy account, so it does less work per step.
+
+Run: ``.venv/bin/python benchmarks/bench_impact.py [--repeat 3] [--dt-ms 0.2]``. Goal: one run in at most
+1 s on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+import warnings
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import mujoco
+import numpy as np
+
+from pedcert.impact import DEFAULT_DT, GenericVehicle, HeadImpactWarning, simulate
+from pedcert.impact.mujoco_model import mujoco_state, pedestrian_mjcf
+from pedcert.impact.placement import place_pedestrian
+from pedcert.impact.system import ImpactSystem
+from pedcert.posture import posture_targets, solve_posture
+
+
+def peer_run(
+    posture, vehicle: GenericVehicle, speed: float, t_end: float, dt: float
+) -> tuple[float, int, float]:
+    """MuJoCo run; return (seconds, steps, final HC height [m])."""
+    pedestrian = posture.pedestrian
+    system = ImpactSystem.build(pedestrian, vehicle.test_mass)
+    placement = place_pedestrian(system, np.asarray(posture.q), vehicle)
+    xml = pedestrian_mjcf(
+        pedestrian.model,
+        pedestrian.collision_primitives,
+        dt=dt,
+        integrator="implicitfast",
+        ground=True,
+        vehicle=vehicle,
+        vehicle_x=0.0,
+    )
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    q = np.asarray(placement.q)[: system.pedestrian_nq]
+    qpos, qvel = mujoco_state(
+        pedestrian.model, pedestrian.model.createData(), q, np.zeros(pedestrian.model.nv)
+    )
+    data.qpos[: len(qpos)] = qpos
+    data.qvel[: len(qvel)] = qvel
+    data.qpos[-1] = placement.x_vehicle
+    data.qvel[-1] = speed
+    steps = round(t_end / dt)
+    head = model.body("middle_cervical_Y").id
+    start = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    seconds = time.perf_counter() - start
+    return seconds, steps, float(data.xpos[head][2])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--dt-ms", type=float, default=DEFAULT_DT * 1e3)
+    parser.add_argument("--speed-kmh", type=float, default=40.0)
+    args = parser.parse_args()
+    dt, t_end, speed = args.dt_ms * 1e-3, 0.25, args.speed_kmh / 3.6
+    posture = solve_posture(posture_targets("THUMS", 3))
+    vehicle = GenericVehicle.load("FC")
+    ours, peers = [], []
+    result = None
+    for _ in range(args.repeat):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", HeadImpactWarning)
+            result = simulate(vehicle, posture, speed, dt=dt, t_end=t_end)
+        ours.append(result.wall_time)
+        seconds, steps, _ = peer_run(posture, vehicle, speed, t_end, dt)
+        peers.append(seconds)
+    mine, peer = statistics.median(ours), statistics.median(peers)
+    n = result.steps - 1
+    print(f"FC {args.speed_kmh:g} km/h, {t_end * 1e3:.0f} ms simulated, dt {dt * 1e3:g} ms ({n} steps)")
+    print(f"median of {args.repeat} runs; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    hct = "none" if result.hct is None else f"{result.hct * 1e3:.1f} ms"
+    print(f"  pedcert  : {mine:7.3f} s  {n / mine:8.0f} steps/s   (HCT {hct}; goal: <= 1 s per run)")
+    print(
+        f"  MuJoCo   : {peer:7.3f} s  {steps / peer:8.0f} steps/s   (same model, primitives, ground, front)"
+    )
+    print(f"  ratio pedcert / MuJoCo wall time: {mine / peer:.1f}")
+
+
+if __name__ == "__main__":
+    main()
