@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from pedcert.posture.conventions import TARGET_DEFINITIONS, target_gradients
+from pedcert.posture.conventions import TARGET_DEFINITIONS, measure_targets, target_gradients
 from pedcert.posture.errors import PostureInputError, PostureSolverError, TargetsNotMetError
 from pedcert.posture.pedestrian import SCALE_AXES, SCALE_GROUPS, Pedestrian
 from pedcert.posture.result import PostureResult, shortfall_message
@@ -119,6 +119,7 @@ class _Problem:
             [self.W_LENGTH if n in LENGTH_TARGETS else self.W_ANGLE for n in self.names]
         )
         self.free_groups = tuple(_GROUPS.index(g) for g in free)
+        self.keep = list(range(pedestrian.model.nv)) + [pedestrian.model.nv + g for g in self.free_groups]
         # Translations rewritten by the scale factors: (index, base translation, group index).
         body_group = {base.getJointId(j): gi for gi, g in enumerate(_GROUPS) for j in SCALE_GROUPS[g]}
         self.body_group = body_group
@@ -164,6 +165,50 @@ class _Problem:
         self.w_flat = 3.0 * self.W_ANGLE
         #: Rows 0 .. n_constraints-1 of the residual are constraints (targets, heels, AC, flat soles).
         self.n_constraints = len(self.names) + 8
+        self._precompute()
+
+    def _precompute(self) -> None:
+        """Index tables of the vectorised residual: landmark slots, scale terms, linear rows."""
+        self.slot = {name: i for i, name in enumerate(self.used)}
+        self.used_fids = [self.fid[name] for name in self.used]
+        self.scale_terms = [
+            (self.slot[name], body, float(t0[_AXES[g]]), g, _AXES[g])
+            for name in self.used
+            for body, t0, g in self.paths[name]
+        ]
+        n3 = 3 * len(self.used)
+
+        def linear(rows: list[tuple[float, list[tuple[str, int, float]]]]) -> np.ndarray:
+            matrix = np.zeros((len(rows), n3))
+            for k, (weight, terms) in enumerate(rows):
+                for name, axis, coeff in terms:
+                    matrix[k, 3 * self.slot[name] + axis] += weight * coeff
+            return matrix
+
+        wp = self.w_place
+        self.a_place = linear(
+            [
+                (wp, [("heel_R", 2, 1.0)]),
+                (wp, [("heel_L", 2, 1.0)]),
+                (wp, [("AC", 0, 1.0)]),
+                (wp, [("AC", 1, 1.0)]),
+            ]
+        )
+        w_len = 30.0 * self.reg
+        stance = []
+        for s in "RL":
+            stance.append((w_len, [(f"M{s}", 1, 1.0), (f"AC_{s}", 1, -1.0)]))
+            stance.append((w_len, [(f"elbow_{s}", 1, 1.0), (f"shoulder_{s}", 1, -1.0)]))
+            stance.append((w_len, [(f"styloid_{s}", 1, 1.0), (f"elbow_{s}", 1, -1.0)]))
+        self.a_stance = linear(stance)
+        w_reg = self.reg
+        # Axis rows: (frame, rotation column, component, weight); constraint rows first.
+        self.axis_constraint = [(self.foot[s], 1, c, self.w_flat) for s in "RL" for c in (0, 1)]
+        self.axis_stance = [(self.foot[s], 0, 1, 3.0 * w_reg) for s in "RL"]
+        self.axis_stance += [(self.pelvis, 1, c, 10.0 * w_reg) for c in (0, 1)]
+        self.axis_frames = sorted({fid for fid, *_ in self.axis_constraint + self.axis_stance})
+        self.joint_weights = self.w_joint[6:]
+        self.scale_weight = 10.0 * w_reg
 
     def _scale_path(self, fid: int) -> list[tuple[int, float, int]]:
         """Stretched bodies between a frame and the root: (body joint id, base offset, group index)."""
@@ -199,7 +244,12 @@ class _Problem:
     def evaluate(
         self, q: np.ndarray, scales: np.ndarray, jacobian: bool = True
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Weighted residual and its Jacobian with respect to (v [nv], free scale factors)."""
+        """Weighted residual and its Jacobian with respect to (v [nv], free scale factors).
+
+        Rows: targets, heels on z = 0, AC at x = y = 0, flat soles (the constraint tier, ``n_constraints``
+        rows), then feet parallel to x, pelvis level, feet at hip width and arms parasagittal, joints near
+        neutral, scale factors near 1 (the stance tier).
+        """
         model, data = self.model, self.data
         self.set_scales(scales)
         if jacobian:
@@ -207,91 +257,68 @@ class _Problem:
         else:
             pin.forwardKinematics(model, data, q)
         pin.updateFramePlacements(model, data)
-        ng = len(_GROUPS)
-        pos: dict[str, np.ndarray] = {}
-        jac: dict[str, np.ndarray] = {}
-        for name in self.used:
-            fid = self.fid[name]
-            pos[name] = data.oMf[fid].translation.copy()
-            if jacobian:
-                full = np.zeros((3, self.nv + ng))
-                full[:, : self.nv] = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
-                for body, t0, g in self.paths[name]:
-                    axis = _AXES[g]
-                    full[:, self.nv + g] += data.oMi[body].rotation[:, axis] * t0[axis]
-                jac[name] = full
-        rows: list[np.ndarray] = []
-        jrows: list[np.ndarray] = []
-        ncol = self.nv + ng
-
-        def add(value: float, weight: float, grad: np.ndarray | None) -> None:
-            rows.append(np.array([weight * value]))
-            if jacobian:
-                jrows.append((weight * grad).reshape(1, ncol))
-
-        def point_row(name: str, axis: int) -> np.ndarray | None:
-            return jac[name][axis] if jacobian else None
-
-        def diff_row(a: str, b: str, axis: int) -> np.ndarray | None:
-            return jac[a][axis] - jac[b][axis] if jacobian else None
-
-        # 1. Targets.
-        from pedcert.posture.conventions import measure_targets
-
+        nv, ng = self.nv, len(_GROUPS)
+        ncol = nv + ng
+        oMf = data.oMf
+        points = np.array([oMf[fid].translation for fid in self.used_fids])
+        flat = points.reshape(-1)
+        pos = {name: points[i] for i, name in enumerate(self.used)}
         measured = measure_targets(pos, self.names)
-        for k, name in enumerate(self.names):
-            grad = None
+        nt = len(self.names)
+        target_values = np.array([measured[n] for n in self.names]) - self.goal
+        axis_values = []
+        axis_grads = []
+        rotations = {fid: oMf[fid].rotation for fid in self.axis_frames}
+        ang = {}
+        if jacobian:
+            ang = {fid: pin.getFrameJacobian(model, data, fid, _LWA)[3:] for fid in self.axis_frames}
+        for fid, column, comp, weight in self.axis_constraint + self.axis_stance:
+            vector = rotations[fid][:, column]
+            axis_values.append(weight * vector[comp])
             if jacobian:
-                grad = np.zeros(ncol)
-                for lm, g in target_gradients(name, pos).items():
-                    grad += g @ jac[lm]
-            add(measured[name] - self.goal[k], self.w_targets[k], grad)
-        # 2. Placement: heels on the ground, AC at x = y = 0, soles flat.
-        for heel in ("heel_R", "heel_L"):
-            add(pos[heel][2], self.w_place, point_row(heel, 2))
-        add(pos["AC"][0], self.w_place, point_row("AC", 0))
-        add(pos["AC"][1], self.w_place, point_row("AC", 1))
-        w_reg = self.reg
-        axis_terms = [(self.foot[s], 1, (0, 1), self.w_flat) for s in "RL"]  # sole normal vertical
-        axis_terms += [(self.foot[s], 0, (1,), 3.0 * w_reg) for s in "RL"]  # feet parallel to x
-        axis_terms.append((self.pelvis, 1, (0, 1), 10.0 * w_reg))  # pelvis level
-        for fid, column, comps, weight in axis_terms:
-            vector = data.oMf[fid].rotation[:, column]
-            dvec = None
-            if jacobian:
-                jw = pin.getFrameJacobian(model, data, fid, _LWA)[3:]
-                dvec = np.zeros((3, ncol))
-                dvec[:, : self.nv] = -_skew(vector) @ jw
-            for c in comps:
-                add(vector[c], weight, dvec[c] if jacobian else None)
-        # 3. Natural stance.
-        w_len = 30.0 * w_reg
-        for s in "RL":
-            add(pos[f"M{s}"][1] - pos[f"AC_{s}"][1], w_len, diff_row(f"M{s}", f"AC_{s}", 1))
-            add(
-                pos[f"elbow_{s}"][1] - pos[f"shoulder_{s}"][1],
-                w_len,
-                diff_row(f"elbow_{s}", f"shoulder_{s}", 1),
-            )
-            add(
-                pos[f"styloid_{s}"][1] - pos[f"elbow_{s}"][1],
-                w_len,
-                diff_row(f"styloid_{s}", f"elbow_{s}", 1),
-            )
-        angles = np.zeros(self.nv)
-        angles[6:] = q[7:]
-        r_joint = self.w_joint * angles
-        r_scale = 10.0 * w_reg * (scales - 1.0)
-        r = np.concatenate([np.concatenate(rows), r_joint[6:], r_scale])
+                axis_grads.append(weight * (-_skew(vector)[comp] @ ang[fid]))
+        na_c = len(self.axis_constraint)
+        r = np.concatenate(
+            [
+                self.w_targets * target_values,
+                self.a_place @ flat,
+                axis_values[:na_c],
+                axis_values[na_c:],
+                self.a_stance @ flat,
+                self.joint_weights * q[7:],
+                self.scale_weight * (scales - 1.0),
+            ]
+        )
         if not jacobian:
             return r, None
-        j_joint = np.zeros((self.nv - 6, ncol))
-        j_joint[:, 6 : self.nv] = np.diag(self.w_joint[6:])
+        jl = np.zeros((3 * len(self.used), ncol))
+        for i, fid in enumerate(self.used_fids):
+            jl[3 * i : 3 * i + 3, :nv] = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
+        for i, body, offset, g, axis in self.scale_terms:
+            jl[3 * i : 3 * i + 3, nv + g] += data.oMi[body].rotation[:, axis] * offset
+        gradients = np.zeros((nt, 3 * len(self.used)))
+        for k, name in enumerate(self.names):
+            for landmark, g in target_gradients(name, pos).items():
+                i = 3 * self.slot[landmark]
+                gradients[k, i : i + 3] += g
+        axis_rows = np.zeros((len(axis_grads), ncol))
+        axis_rows[:, :nv] = np.array(axis_grads)
+        j_joint = np.zeros((nv - 6, ncol))
+        j_joint[:, 6:nv] = np.diag(self.joint_weights)
         j_scale = np.zeros((ng, ncol))
-        j_scale[:, self.nv :] = 10.0 * w_reg * np.eye(ng)
-        full = np.vstack([np.vstack(jrows), j_joint, j_scale])
-        keep = list(range(self.nv)) + [self.nv + g for g in self.free_groups]
-        return r, full[:, keep]
+        j_scale[:, nv:] = self.scale_weight * np.eye(ng)
+        full = np.vstack(
+            [
+                (self.w_targets[:, None] * gradients) @ jl,
+                self.a_place @ jl,
+                axis_rows[:na_c],
+                axis_rows[na_c:],
+                self.a_stance @ jl,
+                j_joint,
+                j_scale,
+            ]
+        )
+        return r, full[:, self.keep]
 
 
 def _check_targets(targets: PostureTargets) -> None:
