@@ -15,6 +15,14 @@ and each contact satisfies its law:
 
 PGS sweeps the contacts, solving each block exactly (normal first, then the tangential pair with its 2x2
 block), and projects onto the cone; it is warm-started from the previous step's impulses.
+
+Why not pin 4.1's ``PGSConstraintSolver``/``ADMMConstraintSolver``: their Python ``solve`` takes a Delassus
+operator plus a vector of ``PointContactConstraintModel`` (joint-attached points with a friction cone) and
+their datas. Here the contact set changes every step (points slide over the profile, probes enter and leave
+the foam), some contacts are against a moving body's curved surface rather than a fixed joint point, and the
+foam contacts need friction with a fixed bound (``mu F_n dt``, the normal force being compliant), which a
+Coulomb cone does not express. The Delassus matrix is built from Pinocchio's CRBA and frame Jacobians, and
+this small solver (a few to twenty contacts) works on it directly.
 """
 
 from __future__ import annotations

@@ -141,3 +141,36 @@ def test_arrays_are_read_only():
     profile = GenericVehicle.load("FC").profile
     with pytest.raises(ValueError, match="read-only"):
         profile.knots[0, 0] = 1.0
+
+
+def test_foam_parameters_default_to_published_and_take_fits():
+    from dataclasses import replace
+
+    from pedcert.corridors import FitResult, published_parameters
+
+    vehicle = GenericVehicle.load("FC")
+    foam = vehicle.foam_parameters()
+    assert set(foam) == {"spoiler", "bumper", "grill", "bonnet_leading_edge", "bonnet"}
+    assert foam["bumper"] == published_parameters("bumper")
+    softer = replace(published_parameters("bumper"), t1=1e4)
+
+    fit = FitResult(
+        region="bumper",
+        parameters=softer,
+        load_cases=(),
+        rms_error=0.0,
+        max_error=0.0,
+        inside_fraction=1.0,
+        worst_violation=0.0,
+        status="Solve_Succeeded",
+        success=True,
+        iterations=0,
+        wall_time=0.0,
+        objective=0.0,
+        starts=1,
+    )
+    fitted = vehicle.with_foam({"bumper": fit})
+    assert fitted.foam_parameters()["bumper"] == softer
+    assert fitted.foam_parameters()["grill"] == published_parameters("grill")
+    with pytest.raises(InputError, match="not a foam region"):
+        vehicle.with_foam({"windscreen": softer})
