@@ -1,33 +1,45 @@
 """Inverse kinematics of the pedestrian to posture targets: bounded Levenberg-Marquardt on Pinocchio.
 
 Unknowns: the free-flyer pose, the 36 joint angles, and the segment-length scale factors of
-:data:`~pedcert.posture.pedestrian.SCALE_GROUPS` (bounded, by default 0.92 to 1.08; any group can be fixed).
+:data:`~pedcert.posture.pedestrian.SCALE_GROUPS` (thigh, shank, trunk, neck, foot; bounded, by default 0.92
+to 1.08; any group can be fixed). The foot length is a factor because with the model's feet, P and PR_x
+of the table fix the thigh-to-shank ratio in the sagittal plane (P - 2 PR_x does not depend on the pelvis
+position), and the model's heel lies about 6 mm closer to the ankle than the table's models' heels; without
+it the thigh would have to shrink by 10 % and the shank grow by 8 %.
 
-Weighted least squares, three tiers of residuals (all smooth, all with exact Jacobians):
+Two tiers of smooth residuals, with exact Jacobians:
 
-1. **Targets** (weight 10 per mm and per 0.25 deg): every target of the row, measured from landmarks with
-   :mod:`pedcert.posture.conventions`.
-2. **Placement** (3 x the target weight): both heels on z = 0, both soles flat (each foot's sole normal
-   vertical), AC midpoint at x = y = 0.
-3. **Natural upright stance** (weights of order 1 per rad and per 0.1 m, so they only choose among postures
-   that meet the targets): pelvis level (no obliquity, no tilt), spine, neck and all other joints close to
-   the model's neutral (so the trunk leans only as much as HC_x asks, shared by lumbar, thoracic and cervical
-   joints), upper arms and forearms in parasagittal planes (elbow and styloid at the shoulder's y), feet
-   parallel to x (no toe-out) at the model's hip width (ankle centre at the hip centre's y), scale factors
-   close to 1.
+1. **Constraints**, weighted ``1/sqrt(eps)`` (``eps`` = 1e-8) more than the stance tier: every target of the
+   row (10 per mm, 10 per 0.25 deg), measured from landmarks with :mod:`pedcert.posture.conventions`; both
+   heels on z = 0, both soles flat (sole normals vertical), AC midpoint at x = y = 0 (3 x target weight).
+2. **Natural upright stance**, which only chooses among the postures that meet the constraints: pelvis
+   level (no obliquity, no tilt; 10 per rad), lumbar, thoracic and cervical joints close to neutral (1 per
+   rad, so the trunk leans only as much as HC_x asks, shared by the three), every other joint close to
+   neutral (0.1 per rad), upper arms and forearms in parasagittal planes and ankle centres at the hip
+   centres' y (feet at the model's hip width; 30 per m), feet parallel to x (3 per rad), scale factors
+   close to 1 (10 per unit).
 
 Jacobians: landmark positions use Pinocchio frame Jacobians (``LOCAL_WORLD_ALIGNED``, linear part); sole
-normals and foot axes use the angular part (``d(R e) = -[R e]x J_w``); scale factors act on translations
-of stretched bodies, so ``dp/ds = sum R_body @ (0, y0, 0)`` over the stretched bodies on the landmark's path
-(``y0`` the base offset of the next joint or of the landmark in that body). Bounds: projected steps with an
-active set (a variable on a bound whose gradient pushes outwards is frozen for the step). The Pinocchio
-model copy and its data are created once per solve; a step only rewrites the stretched translations.
+normals and foot axes the angular part (``d(R e) = -[R e]x J_w``); a scale factor stretches translations in
+its bodies' frames, so ``dp/ds = sum R_body[:, a] t0[a]`` over the stretched bodies on the landmark's path
+(``a`` the stretched axis, ``t0`` the base offset of the next joint or of the landmark in that body).
+
+Solver: Gauss-Newton steps of the weighted sum, solved in augmented form
+``[[Jr'Jr + mu (1 + diag), Jc'], [Jc, -eps I]]`` (well conditioned despite the 1e8 weight ratio; a
+least-squares compromise when the constraints are incompatible), with proximal damping ``mu`` = 0.1 of the
+stance tier (limits how far one step moves along the targets' null space), a trust region of 0.5 (rad, m)
+per variable, projection onto joint limits and scale bounds with an active set, and a backtracking line
+search. It starts from a planar first guess (hip, knee, ankle, shoulder and elbow flexion from the angle
+targets) or from a warm start, and stops once every constraint row is below 0.01 mm / 0.0025 deg and the
+stance tier changes by less than 0.1 % per iteration. The working model copy and its data are created once
+per pedestrian and reused; a step only rewrites the stretched translations.
 """
 
 from __future__ import annotations
 
 import math
 import time
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -95,6 +107,21 @@ class SolverOptions:
             raise PostureInputError(f"max_iterations={self.max_iterations} must be at least 1")
 
 
+_WORKING: weakref.WeakKeyDictionary[Pedestrian, list] = weakref.WeakKeyDictionary()
+
+
+def _working_model(pedestrian: Pedestrian) -> list:
+    """Return the solver's copy of the unstretched model, its data and the scales applied to it.
+
+    Built once per pedestrian and shared by its solves; the scales last written into the copy are kept with
+    it, so a solve rewrites the stretched translations whenever another solve changed them.
+    """
+    if pedestrian not in _WORKING:
+        model = pin.Model(pedestrian.base_model)
+        _WORKING[pedestrian] = [model, model.createData(), None]
+    return _WORKING[pedestrian]
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
@@ -109,8 +136,8 @@ class _Problem:
         self, pedestrian: Pedestrian, targets: PostureTargets, free: tuple[str, ...], reg: float
     ) -> None:
         base = pedestrian.base_model
-        self.model = pin.Model(base)
-        self.data = self.model.createData()
+        self._shared = _working_model(pedestrian)
+        self.model, self.data = self._shared[0], self._shared[1]
         self.nv = self.model.nv
         self.targets = targets
         self.names = tuple(name for name in TARGET_COLUMNS if name in targets.values)
@@ -135,7 +162,6 @@ class _Problem:
             if base.frames[fid].parentJoint in body_group
         ]
         self._base = base
-        self._scales: np.ndarray | None = None
         used = {"heel_R", "heel_L", "AC", "AC_R", "AC_L", "MR", "ML", "shoulder_R", "shoulder_L"}
         used |= {"elbow_R", "elbow_L", "styloid_R", "styloid_L"}
         for name in self.names:
@@ -228,7 +254,8 @@ class _Problem:
         return path
 
     def set_scales(self, scales: np.ndarray) -> None:
-        if self._scales is not None and np.array_equal(scales, self._scales):
+        applied = self._shared[2]
+        if applied is not None and np.array_equal(scales, applied):
             return
         model = self.model
         for c, t0, g in self.joint_items:
@@ -239,7 +266,7 @@ class _Problem:
             t = t0.copy()
             t[_AXES[g]] *= scales[g]
             model.frames[fid].placement.translation = t
-        self._scales = scales.copy()
+        self._shared[2] = scales.copy()
 
     def evaluate(
         self, q: np.ndarray, scales: np.ndarray, jacobian: bool = True
