@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from pedcert.posture import TARGET_DEFINITIONS, Pedestrian, measure_targets, posture_targets
 from pedcert.posture.conventions import target_gradients
@@ -100,3 +102,30 @@ def test_target_gradients_match_finite_differences(name):
             minus[landmark][axis] -= h
             fd = (measure_targets(plus, (name,))[name] - measure_targets(minus, (name,))[name]) / (2 * h)
             assert grad[axis] == pytest.approx(fd, abs=1e-6), f"{name=} {landmark=} {axis=}"
+
+
+_STANDING = {
+    "AC": [0, 0, 0.93], "AC_R": [0, -0.08, 0.93], "AC_L": [0, 0.08, 0.93], "knee_R": [-0.05, -0.08, 0.5],
+    "knee_L": [0.1, 0.08, 0.5], "MR": [-0.15, -0.08, 0.08], "ML": [0.15, 0.08, 0.08],
+    "heel_R": [-0.21, -0.08, 0], "heel_L": [0.1, 0.08, 0], "shoulder_R": [0, -0.2, 1.4],
+    "shoulder_L": [0, 0.2, 1.4], "elbow_R": [0.03, -0.2, 1.12], "elbow_L": [-0.08, 0.2, 1.13],
+    "styloid_R": [0.2, -0.2, 0.92], "styloid_L": [0.0, 0.2, 0.86], "HC": [0.05, 0, 1.68],
+}  # fmt: skip
+
+
+@given(
+    shift=st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+    lateral=st.lists(st.floats(-0.1, 0.1), min_size=len(_STANDING), max_size=len(_STANDING)),
+)
+def test_sagittal_measures_ignore_lateral_offsets_and_translations(shift, lateral):
+    base = {k: np.asarray(v, dtype=float) for k, v in _STANDING.items()}
+    moved = {
+        k: v + np.asarray(shift) + np.array([0.0, dy, 0.0])
+        for (k, v), dy in zip(base.items(), lateral, strict=True)
+    }
+    before, after = measure_targets(base), measure_targets(moved)
+    for name, value in before.items():
+        if name in ("AC_z", "HC_z"):  # heights move with the vertical shift only
+            assert after[name] == pytest.approx(value + shift[2], abs=1e-9), name
+        else:
+            assert after[name] == pytest.approx(value, abs=1e-9), name

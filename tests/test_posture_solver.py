@@ -202,3 +202,10 @@ def test_table_lists_every_target(reference):
     for name in reference.targets.values:
         assert f"\n{name} " in table
     assert "all targets met" in table and "segment scale factors" in table
+
+
+@pytest.mark.parametrize("label", ["THUMS posture 3", "GHBMC posture 1"])
+def test_converges_from_the_neutral_standing_posture(pedestrian, label):
+    row = next(r for r in posture_table() if r.label == label)
+    result = solve_posture(row, pedestrian, warm_start=pedestrian.neutral())
+    assert result.ok, result.table()
