@@ -4,10 +4,10 @@ pedcert: one 250 ms FC 40 km/h run (THUMS posture 3) with the default time step,
 (posture solved beforehand, outside the timing). Peer: MuJoCo stepping the same human model (the MJCF of
 :func:`pedcert.impact.mujoco_model.pedestrian_mjcf`: same bodies, inertias and joints) with equivalent
 collision primitives (the posture's spheres, capsules and boxes as geoms) against a ground plane and the
-generic vehicle's front as a rigid body on a slide joint with the test mass (thin boxes along the
-midsection), from the same initial state, for the same simulated time and the same dt (elliptic friction
-cones, friction 0.3, its default Newton solver). The peer has no foam laws, no joint resistance and no
-energy account, so it does less work per step.
+generic vehicle's front as a rigid body on a slide joint with the test mass (boxes along the midsection,
+outer faces on it), from the same initial state, for the same simulated time and the same dt (elliptic
+friction cones, friction 0.3, implicitfast integrator, its default Newton solver). The peer has no foam
+laws, no joint resistance and no energy account, so it does less work per step.
 
 Run: ``.venv/bin/python benchmarks/bench_impact.py [--repeat 3] [--dt-ms 0.2]``. Goal: one run in at most
 1 s on one core.

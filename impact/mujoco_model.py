@@ -5,7 +5,8 @@ share an origin (the ``human`` model stacks two or three revolute joints with id
 shoulder or vertebra, and only the last carries a body), its hinges listed in Pinocchio's order (MuJoCo
 applies the joints of a body in sequence, as Pinocchio composes them), the root as a free joint, the inertias
 copied exactly. Optionally the collision primitives become geoms (sphere, capsule, box), with a ground
-plane and the generic vehicle's front as a rigid body on a slide joint (thin boxes along the midsection).
+plane and the generic vehicle's front as a rigid body on a slide joint (boxes along the midsection, their
+outer faces on it).
 
 :func:`mujoco_state` converts a Pinocchio state (q, v) of that model to MuJoCo's (qpos, qvel): the free
 joint's position and orientation are the root body's world pose, its linear velocity is expressed in the
@@ -26,6 +27,9 @@ import pinocchio as pin
 from pedcert.impact.errors import ImpactInputError
 
 __all__ = ["mujoco_body_joints", "mujoco_state", "pedestrian_mjcf"]
+
+#: Half-thickness [m] of the boxes that stand for the vehicle front (their outer faces lie on the profile).
+_FRONT_HALF_THICKNESS = 0.04
 
 
 def _fmt(values: Any) -> str:
@@ -98,7 +102,7 @@ def pedestrian_mjcf(
     ground
         Add the ground plane z = 0.
     vehicle
-        A :class:`~pedcert.impact.vehicle.GenericVehicle`: its front as thin boxes along the midsection on a
+        A :class:`~pedcert.impact.vehicle.GenericVehicle`: its front as boxes along the midsection on a
         body with a slide joint along x and the test mass.
     vehicle_x
         Initial x of the vehicle's foremost point [m].
@@ -185,9 +189,11 @@ def pedestrian_mjcf(
         xml.append(f'      <inertial pos="0 0 0.5" mass="{vehicle.test_mass:.12g}" diaginertia="1 1 1"/>')
         for k in range(len(poly) - 1):
             a, b = poly[k], poly[k + 1]
+            tangent = (b - a) / np.hypot(*(b - a))
+            centre = (a + b) / 2 - _FRONT_HALF_THICKNESS * np.array([tangent[1], -tangent[0]])
             xml.append(
-                f'      <geom type="box" pos="{(a[0] + b[0]) / 2:.9g} 0 {(a[1] + b[1]) / 2:.9g}" '
-                f'size="{np.hypot(*(b - a)) / 2:.9g} {vehicle.half_width:.9g} 0.01" '
+                f'      <geom type="box" pos="{centre[0]:.9g} 0 {centre[1]:.9g}" '
+                f'size="{np.hypot(*(b - a)) / 2:.9g} {vehicle.half_width:.9g} {_FRONT_HALF_THICKNESS:.9g}" '
                 f'euler="0 {-np.arctan2(b[1] - a[1], b[0] - a[0]):.9g} 0" contype="2" conaffinity="1"/>'
             )
         xml.append("    </body>")
