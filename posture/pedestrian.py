@@ -118,28 +118,44 @@ def _stretch_inertia(inertia: pin.Inertia, factor: float, axis: int) -> pin.Iner
     return pin.Inertia(inertia.mass, stretch @ inertia.lever, np.trace(second) * np.eye(3) - second)
 
 
-def _stretched_model(base: pin.Model, factors: Mapping[str, float]) -> pin.Model:
-    """Copy ``base`` and stretch every body of every scale group stretched by its factor."""
-    model = pin.Model(base)
+@functools.lru_cache(maxsize=32)
+def _stretch_plan(
+    base_id: int, base: pin.Model
+) -> tuple[tuple[str, int, tuple[int, ...], tuple[int, ...]], ...]:
+    """For every stretched body: (group, body joint id, child joint ids, ids of frames it carries)."""
+    plan = []
     for group, joints in SCALE_GROUPS.items():
+        for name in joints:
+            body = base.getJointId(name)
+            children = tuple(c for c in range(2, base.njoints) if base.parents[c] == body)
+            frames = tuple(
+                fid
+                for fid, frame in enumerate(base.frames)
+                if frame.parentJoint == body
+                and frame.type != pin.FrameType.JOINT
+                and frame.placement != pin.SE3.Identity()
+            )
+            plan.append((group, body, children, frames))
+    return tuple(plan)
+
+
+def _stretched_model(base: pin.Model, factors: Mapping[str, float]) -> pin.Model:
+    """Copy ``base`` and stretch every body of every scale group by its factor."""
+    model = pin.Model(base)
+    for group, body, children, frames in _stretch_plan(id(base), base):
         factor = float(factors[group])
         if factor == 1.0:
             continue
         axis = SCALE_AXES[group]
-        stretch = stretch_matrix(factor, axis)
-        for name in joints:
-            body = base.getJointId(name)
-            for child in range(1, base.njoints):
-                if base.parents[child] == body and child != body:
-                    placement = base.jointPlacements[child].copy()
-                    placement.translation = stretch @ placement.translation
-                    model.jointPlacements[child] = placement
-            for fid, frame in enumerate(base.frames):
-                if frame.parentJoint == body and frame.type != pin.FrameType.JOINT:
-                    new = pin.Frame(frame)
-                    new.placement = pin.SE3(frame.placement.rotation, stretch @ frame.placement.translation)
-                    model.frames[fid] = new
-            model.inertias[body] = _stretch_inertia(base.inertias[body], factor, axis)
+        for child in children:
+            translation = base.jointPlacements[child].translation.copy()
+            translation[axis] *= factor
+            model.jointPlacements[child].translation = translation
+        for fid in frames:
+            translation = base.frames[fid].placement.translation.copy()
+            translation[axis] *= factor
+            model.frames[fid].placement.translation = translation
+        model.inertias[body] = _stretch_inertia(base.inertias[body], factor, axis)
     return model
 
 
