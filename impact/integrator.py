@@ -42,7 +42,10 @@ from pedcert.impact.vehicle import FOAM_REGIONS, GenericVehicle
 
 __all__ = ["ENERGY_TERMS", "IntegratorSettings", "RawRun", "integrate"]
 
-#: Columns of the energy account [J].
+#: Columns of the energy account [J]: kinetic, gravitational potential and joint-spring energy (stored), the
+#: cumulative work done on the system by the foam (negative: energy absorbed by the foam, its elastic part and
+#: its hysteresis), by the rigid contacts' normal impulses (inelastic impacts), by friction (vehicle and
+#: ground) and by joint damping, and the balance error ``stored(t) - stored(0) - works(t)``.
 ENERGY_TERMS: tuple[str, ...] = (
     "kinetic",
     "potential",

@@ -14,6 +14,11 @@ Run folder schema (every file written atomically; units in the column names):
 - ``vehicle_outline.csv``: ``x_mm``, ``z_mm`` of the midsection at t = 0 in the global frame.
 - ``run.npz``: every array at full precision (SI), read back by :func:`load_run`.
 - ``isomme/`` (when written): the ISO-MME data set (:mod:`pedcert.impact.isomme`).
+
+Forces of rigid contacts (compaction end stop, windscreen, roof, ground) are their impulses over the time
+step: an impact on them is a one-step spike whose height scales with 1/dt (its impulse does not). The same
+holds for the head acceleration at a rigid head impact. HCT, trajectories and impulses are converged in dt;
+peak values of such spikes are not.
 """
 
 from __future__ import annotations
