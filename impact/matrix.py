@@ -35,6 +35,7 @@ from pedcert.impact.sweep import Case, SweepResult, run_sweep
 __all__ = [
     "SPEEDS_KMH",
     "VEHICLES",
+    "CaseSettings",
     "MatrixResult",
     "MatrixRow",
     "PostureSpec",
@@ -141,47 +142,81 @@ def case_key(vehicle: str, speed_kmh: float, suffix: str = "") -> str:
     return f"{key}_{suffix}" if suffix else key
 
 
-def impact_case_params(
-    vehicle: str,
-    speed_kmh: float,
-    posture: PostureSpec,
-    *,
-    vehicle_file: str | None = None,
-    friction: float = 0.3,
-    ground_friction: float = 0.3,
-    t_end_ms: float = 250.0,
-    dt_ms: float | None = None,
-    options: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:
-    """JSON-able params of one impact case, validated at the edge (units in the names).
+@dataclass(frozen=True)
+class CaseSettings:
+    """The settings every case of a study shares (procedure section 4 defaults), validated on creation.
 
-    ``options`` are further keyword arguments of :func:`pedcert.impact.simulate` (the contact-model variants),
-    passed as they are.
+    Attributes
+    ----------
+    vehicle_file : str | None
+        A TOML file of GV profiles (schema of ``gv_profiles.toml``); None for the embedded categories.
+    friction, ground_friction : float
+        Coulomb friction pedestrian-vehicle and pedestrian-ground [-] (0.3).
+    t_end_ms : float
+        Simulated time [ms] (250).
+    dt_ms : float | None
+        Integrator time step [ms]; None for the integrator's default.
+    options : Mapping[str, Any]
+        Further keyword arguments of :func:`pedcert.impact.simulate`, JSON-able, passed as they are
+        (``stop_after_head_impact`` [s], ``gravity``).
     """
+
+    vehicle_file: str | None = None
+    friction: float = 0.3
+    ground_friction: float = 0.3
+    t_end_ms: float = 250.0
+    dt_ms: float | None = None
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.t_end_ms) and 0 < self.t_end_ms <= 1000):
+            raise ImpactInputError(
+                f"t_end {self.t_end_ms} ms is outside 0-1000 ms: the default 250 ms covers HCT"
+            )
+        for name, value in (("friction", self.friction), ("ground friction", self.ground_friction)):
+            if not (math.isfinite(value) and 0 <= value <= 2):
+                raise ImpactInputError(f"{name} {value} is outside 0-2: the procedure uses 0.3")
+        if self.dt_ms is not None and not (math.isfinite(self.dt_ms) and self.dt_ms > 0):
+            raise ImpactInputError(f"dt {self.dt_ms} ms must be positive, e.g. 0.1")
+        if self.vehicle_file is not None:
+            path = Path(self.vehicle_file)
+            if not path.is_file():
+                raise ImpactInputError(f"vehicle file {path} does not exist: give a TOML file of GV profiles")
+            object.__setattr__(self, "vehicle_file", str(path.resolve()))
+        object.__setattr__(self, "options", dict(self.options))
+
+
+def impact_case_params(
+    vehicle: str, speed_kmh: float, posture: PostureSpec, settings: CaseSettings | None = None
+) -> dict[str, Any]:
+    """JSON-able params of one impact case, validated at the edge (units in the names)."""
+    settings = settings or CaseSettings()
     if not (math.isfinite(speed_kmh) and 0 < speed_kmh <= 120):
         raise ImpactInputError(f"speed {speed_kmh} km/h is outside 0-120 km/h: the procedure uses 30, 40, 50")
-    if not (math.isfinite(t_end_ms) and 0 < t_end_ms <= 1000):
-        raise ImpactInputError(f"t_end {t_end_ms} ms is outside 0-1000 ms: the default 250 ms covers HCT")
-    for name, value in (("friction", friction), ("ground friction", ground_friction)):
-        if not (math.isfinite(value) and 0 <= value <= 2):
-            raise ImpactInputError(f"{name} {value} is outside 0-2: the procedure uses 0.3")
-    if vehicle_file is None and vehicle not in VEHICLES:
+    if settings.vehicle_file is None and vehicle not in VEHICLES:
         raise ImpactInputError(
             f"vehicle {vehicle!r} is not an embedded category {list(VEHICLES)}: pick one, or pass "
             "--vehicle-file"
         )
     return {
         "vehicle": vehicle,
-        "vehicle_file": None if vehicle_file is None else str(Path(vehicle_file).resolve()),
+        "vehicle_file": settings.vehicle_file,
         "speed_kmh": float(speed_kmh),
         "posture": posture.to_params(),
         "posture_label": posture.label,
-        "friction": float(friction),
-        "ground_friction": float(ground_friction),
-        "t_end_ms": float(t_end_ms),
-        "dt_ms": None if dt_ms is None else float(dt_ms),
-        "options": dict(options or {}),
+        "friction": float(settings.friction),
+        "ground_friction": float(settings.ground_friction),
+        "t_end_ms": float(settings.t_end_ms),
+        "dt_ms": None if settings.dt_ms is None else float(settings.dt_ms),
+        "options": dict(settings.options),
     }
+
+
+def impact_case(
+    key: str, vehicle: str, speed_kmh: float, posture: PostureSpec, settings: CaseSettings | None = None
+) -> Case:
+    """Build one impact case for :func:`pedcert.impact.sweep.run_sweep`."""
+    return Case(key, impact_case_params(vehicle, speed_kmh, posture, settings), posture.payload())
 
 
 @functools.lru_cache(maxsize=8)
@@ -191,11 +226,6 @@ def _vehicle(category: str, vehicle_file: str | None) -> Any:
     if vehicle_file is None:
         return GenericVehicle.load(category)
     return GenericVehicle.from_toml(vehicle_file, category)
-
-
-def impact_case(key: str, vehicle: str, speed_kmh: float, posture: PostureSpec, **settings: Any) -> Case:
-    """One impact case for :func:`pedcert.impact.sweep.run_sweep` (settings of :func:`impact_case_params`)."""
-    return Case(key, impact_case_params(vehicle, speed_kmh, posture, **settings), posture.payload())
 
 
 @functools.lru_cache(maxsize=32)
@@ -433,12 +463,7 @@ def run_matrix(
     vehicles: Sequence[str] = VEHICLES,
     speeds_kmh: Sequence[float] = SPEEDS_KMH,
     posture: PostureSpec | None = None,
-    vehicle_file: str | None = None,
-    friction: float = 0.3,
-    ground_friction: float = 0.3,
-    t_end_ms: float = 250.0,
-    dt_ms: float | None = None,
-    options: Mapping[str, Any] | None = None,
+    settings: CaseSettings | None = None,
     executor: Any = None,
     scheduler: str | None = None,
     workers: int | None = None,
@@ -467,12 +492,7 @@ def run_matrix(
                 vehicle,
                 float(speed),
                 posture,
-                vehicle_file=vehicle_file,
-                friction=friction,
-                ground_friction=ground_friction,
-                t_end_ms=t_end_ms,
-                dt_ms=dt_ms,
-                options=options,
+                settings,
             )
             cases.append(case)
     sweep = run_sweep(

@@ -19,8 +19,8 @@ __all__ = ["demo", "register"]
 #: The demo's load-case matrix (all four vehicles at the procedure's three speeds).
 DEMO_VEHICLES: tuple[str, ...] = ("FC", "MPV", "RDS", "SUV")
 DEMO_SPEEDS_KMH: tuple[float, ...] = (30.0, 40.0, 50.0)
-#: Further ``simulate`` keywords of the demo's cases (none: full 250 ms runs).
-DEMO_OPTIONS: dict[str, Any] = {}
+#: Settings of the demo's cases (None: procedure section 4 defaults, full 250 ms runs).
+DEMO_SETTINGS: Any = None
 #: Procedure section 6: full-FE HCT [ms] of THUMS, posture 3, friction 0.3, family car (the calibration data).
 REFERENCE_HCT_MS = {("FC", 30.0): 173.3, ("FC", 40.0): 139.0, ("FC", 50.0): 115.0}
 
@@ -59,16 +59,16 @@ def _posture(args: argparse.Namespace) -> Any:
 
 
 def _case_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    from pedcert.impact.matrix import CaseSettings
+
     options = {}
     if args.stop_after_head_impact_ms is not None:
         options["stop_after_head_impact"] = 1e-3 * args.stop_after_head_impact_ms
+    settings = CaseSettings(
+        args.vehicle_file, args.friction, args.ground_friction, args.t_end_ms, args.dt_ms, options
+    )
     return {
-        "vehicle_file": args.vehicle_file,
-        "friction": args.friction,
-        "ground_friction": args.ground_friction,
-        "t_end_ms": args.t_end_ms,
-        "dt_ms": args.dt_ms,
-        "options": options,
+        "settings": settings,
         "scheduler": args.scheduler,
         "workers": args.workers,
         "progress": not args.no_progress,
@@ -286,7 +286,7 @@ def demo(out_dir: Path, context: dict[str, object]) -> str:
         vehicles=DEMO_VEHICLES,
         speeds_kmh=DEMO_SPEEDS_KMH,
         posture=spec,
-        options=DEMO_OPTIONS,
+        settings=DEMO_SETTINGS,
         mismatch="recompute",
         workers=os.cpu_count(),
         progress=False,

@@ -22,7 +22,7 @@ import io
 import json
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,7 @@ from typing import Any
 from pedcert.atomic import atomic_path, write_text
 from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.matrix import (
+    CaseSettings,
     PostureSpec,
     _row_from_summary,
     case_key,
@@ -192,12 +193,7 @@ def run_sensitivity(
     vehicle: str = "FC",
     speed_kmh: float = 40.0,
     posture: PostureSpec | None = None,
-    vehicle_file: str | None = None,
-    friction: float = 0.3,
-    ground_friction: float = 0.3,
-    t_end_ms: float = 250.0,
-    dt_ms: float | None = None,
-    options: Mapping[str, Any] | None = None,
+    settings: CaseSettings | None = None,
     executor: Any = None,
     scheduler: str | None = None,
     workers: int | None = None,
@@ -214,12 +210,7 @@ def run_sensitivity(
         vehicle,
         speed_kmh,
         base_posture,
-        vehicle_file=vehicle_file,
-        friction=friction,
-        ground_friction=ground_friction,
-        t_end_ms=t_end_ms,
-        dt_ms=dt_ms,
-        options=options,
+        settings,
     )
     by_params: dict[str, str] = {}
     cases: list[Case] = []

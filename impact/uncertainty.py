@@ -33,6 +33,7 @@ import numpy as np
 from pedcert.atomic import atomic_path, write_text
 from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.matrix import (
+    CaseSettings,
     PostureSpec,
     _row_from_summary,
     case_key,
@@ -187,12 +188,7 @@ def run_uncertainty(
     posture: PostureSpec | None = None,
     tolerances: PostureTolerances | None = None,
     seed: int = 0,
-    vehicle_file: str | None = None,
-    friction: float = 0.3,
-    ground_friction: float = 0.3,
-    t_end_ms: float = 250.0,
-    dt_ms: float | None = None,
-    options: Mapping[str, Any] | None = None,
+    settings: CaseSettings | None = None,
     executor: Any = None,
     scheduler: str | None = None,
     workers: int | None = None,
@@ -208,12 +204,7 @@ def run_uncertainty(
             vehicle,
             speed_kmh,
             spec,
-            vehicle_file=vehicle_file,
-            friction=friction,
-            ground_friction=ground_friction,
-            t_end_ms=t_end_ms,
-            dt_ms=dt_ms,
-            options=options,
+            settings,
         )
         for k, spec in enumerate(samples)
     ]

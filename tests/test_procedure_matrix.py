@@ -20,11 +20,11 @@ from pedcert.impact.compare import (
     write_response_csv,
 )
 from pedcert.impact.errors import ImpactInputError
-from pedcert.impact.matrix import PostureSpec, load_matrix, run_matrix
+from pedcert.impact.matrix import CaseSettings, PostureSpec, load_matrix, run_matrix
 from pedcert.impact.sensitivity import parse_variation, run_sensitivity
 from pedcert.impact.uncertainty import HctDistribution, sample_postures
 
-FAST = {"stop_after_head_impact": 0.005}
+FAST = CaseSettings(options={"stop_after_head_impact": 0.005})
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +75,7 @@ def test_matrix_table_files_and_plots(matrix, capsys):
 
 def test_matrix_rerun_resumes_every_case(matrix):
     again = run_matrix(
-        matrix, vehicles=["FC"], speeds_kmh=[40, 50], options=FAST, workers=1, progress=False, plots=False
+        matrix, vehicles=["FC"], speeds_kmh=[40, 50], settings=FAST, workers=1, progress=False, plots=False
     )
     assert [o.status for o in again.sweep.outcomes] == ["resumed", "resumed"]
     assert again.rows == load_matrix(matrix).rows
@@ -116,7 +116,7 @@ def test_compare_command_rejects_unknown_inputs(tmp_path, capsys):
 
 def test_sensitivity_over_friction(tmp_path):
     result = run_sensitivity(
-        tmp_path, [parse_variation("friction=0.2,0.3,0.5")], options=FAST, workers=2, progress=False
+        tmp_path, [parse_variation("friction=0.2,0.3,0.5")], settings=FAST, workers=2, progress=False
     )
     assert [r.parameter for r in result.rows] == ["baseline", "friction", "friction", "friction"]
     assert len(result.sweep.outcomes) == 3, "friction=0.3 is the baseline case and must not run twice"
@@ -203,7 +203,7 @@ def test_uncertainty_command_at_reduced_size(tmp_path, capsys):
 def test_demo_step_writes_the_report(tmp_path, monkeypatch, matrix):
     monkeypatch.setattr(procedure_cli, "DEMO_VEHICLES", ("FC",))
     monkeypatch.setattr(procedure_cli, "DEMO_SPEEDS_KMH", (40.0, 50.0))
-    monkeypatch.setattr(procedure_cli, "DEMO_OPTIONS", FAST)
+    monkeypatch.setattr(procedure_cli, "DEMO_SETTINGS", FAST)
     # Reuse the module's matrix cases: the demo resumes them (same params) instead of recomputing.
     (tmp_path / "matrix").symlink_to(matrix, target_is_directory=True)
     summary = procedure_cli.demo(tmp_path, {})
