@@ -35,22 +35,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "and residual of every target. Lengths in mm, angles in deg.",
     )
     which = parser.add_mutually_exclusive_group()
-    which.add_argument("--id", type=int, default=None, help="posture number in the table (default: 3)")
+    which.add_argument("--id", type=int, metavar="N", help="posture number in the table (default 3)")
     which.add_argument("--all", action="store_true", help="solve every row of the embedded table (14)")
-    which.add_argument("--targets", type=Path, help="CSV of your own rows, columns as postures.csv (mm, deg)")
-    parser.add_argument("--model", default="THUMS", help="model of the table row: THUMS or GHBMC (default)")
-    parser.add_argument("--stature-m", type=float, help="rescale the pedestrian to this stature [m]")
-    parser.add_argument("--mass-kg", type=float, help="rescale the pedestrian to this mass [kg]")
+    which.add_argument("--targets", type=Path, metavar="CSV", help="your own rows, columns of postures.csv")
+    parser.add_argument("--model", default="THUMS", help="table rows of THUMS (default) or GHBMC")
+    parser.add_argument("--stature-m", type=float, metavar="M", help="rescale the pedestrian to this stature")
+    parser.add_argument("--mass-kg", type=float, metavar="KG", help="rescale the pedestrian to this mass")
     parser.add_argument(
         "-o",
         "--output",
         type=Path,
+        metavar="PATH",
         help="JSON file for one row (default posture.json); folder for several rows (default postures/)",
     )
     parser.add_argument(
-        "--landmarks-csv", type=Path, help="write the landmark target list (mm) here (one row)"
+        "--landmarks-csv", type=Path, metavar="CSV", help="landmark target list [mm] (one row)"
     )
-    parser.add_argument("--plot", type=Path, help="write side and front views here, PNG (one row)")
+    parser.add_argument("--plot", type=Path, metavar="PNG", help="side and front views (one row)")
     parser.add_argument(
         "--fix-scale",
         action="append",
@@ -59,9 +60,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"hold a segment-length factor, groups {', '.join(SCALE_GROUPS)} (repeatable)",
     )
     parser.add_argument("--no-scaling", action="store_true", help="hold every segment-length factor at 1")
-    parser.add_argument("--tolerance-mm", type=float, default=2.0, help="length tolerance [mm] (default 2)")
+    parser.add_argument("--tolerance-mm", type=float, default=2.0, metavar="MM", help="length tolerance (2)")
     parser.add_argument(
-        "--tolerance-deg", type=float, default=0.5, help="angle tolerance [deg] (default 0.5)"
+        "--tolerance-deg", type=float, default=0.5, metavar="DEG", help="angle tolerance (0.5)"
     )
     parser.set_defaults(handler=_run)
 
