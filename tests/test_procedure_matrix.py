@@ -211,3 +211,23 @@ def test_demo_step_writes_the_report(tmp_path, monkeypatch, matrix):
     page = (tmp_path / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 2
     assert "reference_hct_ms" in page and "<td>139.0</td>" in page
+
+
+def test_iso_mme_data_set_reads_back_as_the_run(matrix, tmp_path):
+    pytest.importorskip(
+        "pyisomme", reason="pyisomme is installed separately (pip install --no-deps pyisomme)"
+    )
+    from pedcert.impact.compare import open_source
+    from pedcert.impact.isomme import write_isomme
+    from pedcert.impact.result import load_run
+
+    run_folder = matrix / "cases" / "FC_40kmh"
+    write_isomme(load_run(run_folder), tmp_path / "FC_40kmh")
+    (imported,) = open_source(tmp_path / "FC_40kmh").values()
+    own = load_response(run_folder)
+    assert set(imported.trajectories) == set(own.trajectories)
+    for sensor, positions in own.trajectories.items():
+        np.testing.assert_allclose(imported.trajectories[sensor], positions, atol=1e-5, err_msg=sensor)
+    np.testing.assert_allclose(imported.forces["total"], own.forces["total"], rtol=1e-5, atol=1e-3)
+    dt = float(own.time[1] - own.time[0])
+    assert abs(imported.hct.hct - own.hct.hct) <= 2 * dt, "HCT of the imported data set, within a sample each"
