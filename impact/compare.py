@@ -5,6 +5,8 @@ The two models may be two HBMs, one HBM in two codes, or pedcert against a full-
 
 - a pedcert run folder (:func:`load_response` on a folder with ``summary.json``),
 - an FE result exported to CSV (:func:`read_response_csv`, schema below),
+- an ISO-MME data set (:func:`read_response_isomme`: the channel mapping of :mod:`pedcert.impact.isomme`;
+  needs ``pyisomme``).
 
 :func:`compare_responses` gives the HCT difference; the distance between the head positions at head impact,
 absolute and as a percentage of the reference head's path length up to its head impact, flagged against the
