@@ -16,8 +16,9 @@ Two tiers of smooth residuals, with exact Jacobians:
    level (no obliquity, no tilt; 10 per rad), lumbar, thoracic and cervical joints close to neutral (1 per
    rad, so the trunk leans only as much as HC_x asks, shared by the three), every other joint close to
    neutral (0.1 per rad), upper arms and forearms in parasagittal planes and ankle centres at the hip
-   centres' y (feet at the model's hip width; 30 per m), feet parallel to x (3 per rad), scale factors
-   close to 1 (10 per unit).
+   centres' y (feet at the model's hip width; 30 per m; measured as the change of those y-differences from
+   the anatomical neutral, where the ulnar styloid lies 20 mm medial of the elbow), feet parallel to x
+   (3 per rad), scale factors close to 1 (10 per unit).
 
 Jacobians: landmark positions use Pinocchio frame Jacobians (``LOCAL_WORLD_ALIGNED``, linear part); sole
 normals and foot axes the angular part (``d(R e) = -[R e]x J_w``); a scale factor stretches translations in
@@ -227,6 +228,13 @@ class _Problem:
             stance.append((w_len, [(f"elbow_{s}", 1, 1.0), (f"shoulder_{s}", 1, -1.0)]))
             stance.append((w_len, [(f"styloid_{s}", 1, 1.0), (f"elbow_{s}", 1, -1.0)]))
         self.a_stance = linear(stance)
+        # The stance rows measure departures from the anatomical neutral (the styloid lies medial of the
+        # elbow there): evaluate them once at the neutral configuration of the unstretched model.
+        self.set_scales(np.ones(len(_GROUPS)))
+        neutral = pin.neutral(self.model)
+        pin.framesForwardKinematics(self.model, self.data, neutral)
+        flat = np.array([self.data.oMf[fid].translation for fid in self.used_fids]).reshape(-1)
+        self.stance_offset = self.a_stance @ flat
         w_reg = self.reg
         # Axis rows: (frame, rotation column, component, weight); constraint rows first.
         self.axis_constraint = [(self.foot[s], 1, c, self.w_flat) for s in "RL" for c in (0, 1)]
@@ -311,7 +319,7 @@ class _Problem:
                 self.a_place @ flat,
                 axis_values[:na_c],
                 axis_values[na_c:],
-                self.a_stance @ flat,
+                self.a_stance @ flat - self.stance_offset,
                 self.joint_weights * q[7:],
                 self.scale_weight * (scales - 1.0),
             ]
