@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg.lapack import dpotrf, dpotrs
 from threadpoolctl import threadpool_limits
 
 from pedcert.impact.errors import ImpactInputError, SimulationUnstableError
@@ -543,12 +543,19 @@ def integrate(
             # --- implicit solve
             m_tilde = mass.copy()
             m_tilde[np.diag_indices(nv)] += diag
-            factor = cho_factor(m_tilde, lower=False, check_finite=False)
+            factor, info_chol = dpotrf(m_tilde, lower=0, clean=0)
+            if info_chol != 0:
+                raise SimulationUnstableError(
+                    f"simulation went unstable at t = {t * 1e3:.2f} ms: the iteration matrix is not positive "
+                    f"definite (LAPACK dpotrf info {info_chol}); try a smaller dt",
+                    time=t,
+                    where="iteration matrix",
+                )
             rhs = mass @ v + dt * (force + tau_foam)
-            v_free = cho_solve(factor, rhs, check_finite=False)
+            v_free = dpotrs(factor, rhs, lower=0)[0]
             impulses = None
             if contacts is not None:
-                minv_jt = cho_solve(factor, jac.T, check_finite=False)
+                minv_jt = dpotrs(factor, jac.T, lower=0)[0]
                 problem = ContactProblem(
                     delassus=jac @ minv_jt,
                     free_velocity=jac @ v_free,

@@ -93,7 +93,7 @@ def solve_pgs(
     lam = [0.0] * (3 * m) if warm_start is None else [float(x) for x in warm_start]
     u = (problem.free_velocity + problem.delassus @ np.asarray(lam)).tolist()
     n_rows = 3 * m
-    cols = [[g[i][r] for i in range(n_rows)] for r in range(n_rows)]
+    cols = g  # G is symmetric: its rows are its columns
     inv_t = []
     for i in range(m):
         r = 3 * i

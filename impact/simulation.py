@@ -53,8 +53,10 @@ CALIBRATION: Mapping[str, Mapping[str, Any]] = MappingProxyType(
             "unit": "-",
             "what": "factor on DEFAULT_STIFFNESS of pedcert.impact.joint_resistance",
             "how": "scan 0.3, 1, 3, 6, 10 (damping 1) and damping 0.25, 1, 4 on FC, THUMS posture 3, "
-            "30/40/50 km/h, dt 0.2 ms; 6 gives HCT 176.6 / 138.4 / 115.0 ms against 173.3 / 139.0 / 115.0 "
-            "(procedure section 6); HCT falls monotonically with stiffness (10: 166.0 / 136.2 / 112.8)",
+            "30/40/50 km/h, dt 0.2 ms; 6 gave HCT 176.6 / 138.4 / 115.0 ms against 173.3 / 139.0 / 115.0 "
+            "(procedure section 6); HCT falls monotonically with stiffness (10: 166.0 / 136.2 / 112.8). "
+            "The posture solver has been refined since: its current THUMS posture 3 gives 177.6 / 138.2 / "
+            "114.0 ms (GHBMC posture 3 at 40 km/h: 138.6 ms against 139.7)",
         },
         "joint_damping_scale": {
             "value": 1.0,
