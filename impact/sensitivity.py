@@ -337,6 +337,8 @@ def plot_trajectory_overlay(result: SensitivityResult, parameter: str, path: str
     selected = [r for r in result.rows if r.parameter in ("baseline", parameter) and r.hct_ms is not None]
     for k, row in enumerate(selected):
         response = load_response(result.out_dir / "cases" / row.key)
+        if k == 0 and response.outline is not None:
+            ax.plot(1e3 * response.outline[:, 0], 1e3 * response.outline[:, 1], color="0.6", lw=1.2)
         if "HC" not in response.trajectories:
             continue
         hc = response.trajectories["HC"]
