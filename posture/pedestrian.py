@@ -203,6 +203,10 @@ class Pedestrian:
         Mass the loader rescaled the model to [kg]; None for the published model (74.7 kg).
     landmark_definitions : tuple[LandmarkDefinition, ...]
         Body and offset of every landmark on the unstretched model.
+    base_model : pin.Model
+        The loaded model with its landmark frames, before segment scaling (what the factors apply to).
+    base_primitives : tuple[CollisionPrimitive, ...]
+        The collision primitives of ``base_model``.
     """
 
     model: pin.Model
