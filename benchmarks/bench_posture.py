@@ -59,7 +59,9 @@ def peer_solve(pedestrian: Pedestrian, targets, max_nfev: int) -> tuple[float, P
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3, help="timed repeats per row (median reported)")
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="timed repeats per row (median reported, and the minimum)"
+    )
     parser.add_argument(
         "--peer-max-nfev",
         type=int,
@@ -71,8 +73,8 @@ def main() -> None:
     rows = posture_table()
     solve_posture(rows[0], pedestrian)  # warm-up (imports, caches)
     print(
-        f"{'row':<18} {'pedcert ms':>10} {'iter':>5} {'worst mm/deg':>14}   {'scipy ms':>9} {'nfev':>6} "
-        f"{'worst mm/deg':>14} {'ratio':>6}"
+        f"{'row':<18} {'pedcert ms':>10} {'min ms':>7} {'iter':>5} {'worst mm/deg':>14}   "
+        f"{'scipy ms':>9} {'nfev':>6} {'worst mm/deg':>14} {'ratio':>6}"
     )
     ours_total, peer_total = [], []
     for row in rows:
@@ -86,7 +88,7 @@ def main() -> None:
         ours_total.append(t_ours)
         peer_total.append(t_peer)
         print(
-            f"{row.label:<18} {t_ours * 1000:>10.1f} {ours.iterations:>5d} "
+            f"{row.label:<18} {t_ours * 1000:>10.1f} {min(times) * 1000:>7.1f} {ours.iterations:>5d} "
             f"{ours.worst_length_mm:>7.3f}/{ours.worst_angle_deg:<6.3f}   {t_peer * 1000:>9.1f} {nfev:>6d} "
             f"{peer.worst_length_mm:>7.3f}/{peer.worst_angle_deg:<6.3f} {t_peer / t_ours:>6.1f}"
             f"{'' if peer.ok else '  (peer misses tolerance)'}"
