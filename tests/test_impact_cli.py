@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import pytest
@@ -27,7 +28,7 @@ def posture_file(posture, tmp_path_factory):
 def test_impact_command_writes_the_run_folder(posture_file, tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["--posture-file", str(posture_file), "--speed-kmh", "40", "--t-end-ms", "30", "-o", str(out)]
-    code = cli.main(["impact", *argv, "--plot", "--no-isomme", "--dt-ms", "0.2"])
+    code = cli.main(["impact", *argv, "--plot", "--animate", "--no-isomme", "--dt-ms", "0.2"])
     assert code == 0
     printed = capsys.readouterr().out
     assert "no head impact within 30 ms" in printed and "energy balance error" in printed
@@ -40,6 +41,7 @@ def test_impact_command_writes_the_run_folder(posture_file, tmp_path, capsys):
     ):
         assert (out / name).is_file(), name
     assert not (out / "isomme").exists()
+    assert (out / "animation.gif").read_bytes()[:6] in (b"GIF87a", b"GIF89a")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["speed_kmh"] == 40.0 and summary["hct_ms"] is None
     assert load_run(out).t_end == pytest.approx(0.03)
@@ -68,4 +70,7 @@ def test_demo_step_runs_fc_at_40_kmh(posture, tmp_path):
     run = load_run(tmp_path / "impact_FC_40kmh")
     assert run.hct == pytest.approx(0.139, rel=0.05)
     assert (tmp_path / "impact_FC_40kmh" / "trajectories.png").is_file()
+    has_pyisomme = importlib.util.find_spec("pyisomme") is not None
+    assert (tmp_path / "impact_FC_40kmh" / "isomme").is_dir() == has_pyisomme
+    assert ("ISO-MME not written" in line) == (not has_pyisomme)
     assert context["impact_run"].hct == run.hct
