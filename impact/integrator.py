@@ -167,6 +167,30 @@ def _targets(gaps: np.ndarray, dt: float, settings: IntegratorSettings) -> np.nd
     return np.where(gaps >= 0, -gaps / dt, push)
 
 
+class _HeightBound:
+    """Upper bound of the profile height near a vehicle-frame x: a probe above it cannot touch the front.
+
+    ``bound(x)`` is the largest z of the profile over ``[x - reach, x + reach]`` (1 cm bins, the polyline's
+    vertices lie closer than that), so a probe of radius <= ``reach`` whose bottom is higher is clear of the
+    profile. Outside the profile's x range the bound is -inf (nothing to touch).
+    """
+
+    def __init__(self, polyline: np.ndarray, reach: float, step: float = 0.01) -> None:
+        self.x0 = float(polyline[:, 0].min()) - reach - step
+        n = int(np.ceil((float(polyline[:, 0].max()) + reach + step - self.x0) / step)) + 1
+        top = np.full(n, -np.inf)
+        np.maximum.at(top, ((polyline[:, 0] - self.x0) / step).astype(int), polyline[:, 1])
+        w = int(np.ceil(reach / step)) + 1
+        padded = np.concatenate([np.full(w, -np.inf), top, np.full(w, -np.inf)])
+        self.top = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).max(axis=1)
+        self.step = step
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        i = ((x - self.x0) / self.step).astype(int)
+        inside = (i >= 0) & (i < len(self.top))
+        return np.where(inside, self.top[np.clip(i, 0, len(self.top) - 1)], -np.inf)
+
+
 def _rows(vector: np.ndarray, n: int) -> np.ndarray:
     """``vector`` (3,) repeated n times, or an (n, 3) array as it is."""
     return np.tile(vector, (n, 1)) if vector.ndim == 1 else vector
@@ -322,7 +346,7 @@ def integrate(
     head_probes = np.array([name == "head" for name in probes.primitive])
     sensor_ids = [system.sensor_frames[s] for s in system.sensor_frames]
     sensor_names = tuple(system.sensor_frames)
-    profile_top = float(np.max(vehicle.profile.polyline[:, 1]))
+    height_bound = _HeightBound(vehicle.profile.polyline, float(np.max(radius)) + 0.05)
     first_knot = vehicle.profile.knots[0]
     profile_length = vehicle.profile.length
 
@@ -436,7 +460,7 @@ def integrate(
                 rel_x = points[:, 0] - q[iq_vehicle]
                 near = (
                     (rel_x - radius < margin + 0.02)
-                    & (points[:, 2] - radius < profile_top + margin)
+                    & (points[:, 2] - radius < height_bound(rel_x) + margin)
                     & (np.abs(points[:, 1]) <= vehicle.half_width)
                 )
                 idx = np.flatnonzero(near)
