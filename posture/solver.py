@@ -204,6 +204,12 @@ class _Problem:
             for body, t0, g in self.paths[name]
         ]
         n3 = 3 * len(self.used)
+        self.scale_bodies = sorted({body for _, body, *_ in self.scale_terms})
+        self.term_slot = np.array([t[0] for t in self.scale_terms], dtype=int)
+        self.term_body = np.array([self.scale_bodies.index(t[1]) for t in self.scale_terms], dtype=int)
+        self.term_offset = np.array([t[2] for t in self.scale_terms])
+        self.term_group = np.array([t[3] for t in self.scale_terms], dtype=int)
+        self.term_axis = np.array([t[4] for t in self.scale_terms], dtype=int)
 
         def linear(rows: list[tuple[float, list[tuple[str, int, float]]]]) -> np.ndarray:
             matrix = np.zeros((len(rows), n3))
@@ -243,6 +249,24 @@ class _Problem:
         self.axis_frames = sorted({fid for fid, *_ in self.axis_constraint + self.axis_stance})
         self.joint_weights = self.w_joint[6:]
         self.scale_weight = 10.0 * w_reg
+        # Columns of the joints that move each frame (its parent joint and the joint's ancestors).
+        base = self.model
+
+        def support(fid: int) -> np.ndarray:
+            mask = np.zeros(base.nv)
+            for joint in base.supports[base.frames[fid].parentJoint]:
+                if joint > 0:
+                    mask[base.joints[joint].idx_v : base.joints[joint].idx_v + base.joints[joint].nv] = 1.0
+            return mask
+
+        self.support = {fid: support(fid) for fid in self.axis_frames}
+        # Joint and scale rows of the stance tier have constant Jacobians.
+        nv, ng = self.nv, len(_GROUPS)
+        constant = np.zeros((nv - 6 + ng, nv + ng))
+        constant[: nv - 6, 6:nv] = np.diag(self.joint_weights)
+        constant[nv - 6 :, nv:] = self.scale_weight * np.eye(ng)
+        self.constant_rows = constant[:, self.keep]
+        self.point_support = np.array([support(fid) for fid in self.used_fids])
 
     def _scale_path(self, fid: int) -> list[tuple[int, float, int]]:
         """Stretched bodies between a frame and the root: (body joint id, base offset, group index)."""
@@ -306,7 +330,8 @@ class _Problem:
         rotations = {fid: oMf[fid].rotation for fid in self.axis_frames}
         ang = {}
         if jacobian:
-            ang = {fid: pin.getFrameJacobian(model, data, fid, _LWA)[3:] for fid in self.axis_frames}
+            jw = data.J[3:]
+            ang = {fid: jw * self.support[fid] for fid in self.axis_frames}
         for fid, column, comp, weight in self.axis_constraint + self.axis_stance:
             vector = rotations[fid][:, column]
             axis_values.append(weight * vector[comp])
@@ -326,11 +351,17 @@ class _Problem:
         )
         if not jacobian:
             return r, None
+        # Point Jacobians from the world-frame joint Jacobians: v_p = v + w x p over the supporting joints.
+        jv, jw = data.J[:3].T, data.J[3:].T  # (nv, 3)
+        point = jv[None, :, :] + np.cross(jw[None, :, :], points[:, None, :])  # (landmarks, nv, 3)
+        point *= self.point_support[:, :, None]
         jl = np.zeros((3 * len(self.used), ncol))
-        for i, fid in enumerate(self.used_fids):
-            jl[3 * i : 3 * i + 3, :nv] = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
-        for i, body, offset, g, axis in self.scale_terms:
-            jl[3 * i : 3 * i + 3, nv + g] += data.oMi[body].rotation[:, axis] * offset
+        jl[:, :nv] = point.transpose(0, 2, 1).reshape(3 * len(self.used), nv)
+        axes = np.array([data.oMi[body].rotation for body in self.scale_bodies])  # (bodies, 3, 3)
+        contributions = axes[self.term_body, :, self.term_axis] * self.term_offset[:, None]  # (terms, 3)
+        block = np.zeros((len(self.used), ng, 3))
+        np.add.at(block, (self.term_slot, self.term_group), contributions)
+        jl[:, nv:] = block.transpose(0, 2, 1).reshape(3 * len(self.used), ng)
         gradients = np.zeros((nt, 3 * len(self.used)))
         for k, name in enumerate(self.names):
             for landmark, g in target_gradients(name, pos).items():
@@ -338,22 +369,18 @@ class _Problem:
                 gradients[k, i : i + 3] += g
         axis_rows = np.zeros((len(axis_grads), ncol))
         axis_rows[:, :nv] = np.array(axis_grads)
-        j_joint = np.zeros((nv - 6, ncol))
-        j_joint[:, 6:nv] = np.diag(self.joint_weights)
-        j_scale = np.zeros((ng, ncol))
-        j_scale[:, nv:] = self.scale_weight * np.eye(ng)
+        jl = jl[:, self.keep]
         full = np.vstack(
             [
                 (self.w_targets[:, None] * gradients) @ jl,
                 self.a_place @ jl,
-                axis_rows[:na_c],
-                axis_rows[na_c:],
+                axis_rows[:na_c, self.keep],
+                axis_rows[na_c:, self.keep],
                 self.a_stance @ jl,
-                j_joint,
-                j_scale,
+                self.constant_rows,
             ]
         )
-        return r, full[:, self.keep]
+        return r, full
 
 
 def _check_targets(targets: PostureTargets) -> None:
