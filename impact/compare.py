@@ -92,7 +92,7 @@ class HctEstimate:
     Attributes
     ----------
     c_time : float | None
-        C: first increase of the bumper contact force (the last sample before it rises from zero); None when
+        C: first increase of the bumper contact force (the first sample of its rise from zero); None when
         the bumper never touched (a run read back from a folder).
     h_time : float | None
         H as used for ``hct`` (None when the head never hits).
@@ -135,7 +135,11 @@ def _as_signal(name: str, values: Any, n: int) -> np.ndarray:
 
 
 def _onset_from_zero(signal: np.ndarray, floor: float) -> int | None:
-    """Index of the last sample before ``|signal|`` first exceeds ``floor`` and keeps rising (None: never)."""
+    """Index of the first sample of the first rise of ``|signal|`` above ``floor`` (None: never).
+
+    From the first sample above ``floor``, walk back to the foot of the rise (so a floor set against noise
+    does not delay the onset); the rise's first sample is the one after the foot.
+    """
     magnitude = np.abs(signal)
     above = np.flatnonzero(magnitude > floor)
     if above.size == 0:
@@ -143,7 +147,7 @@ def _onset_from_zero(signal: np.ndarray, floor: float) -> int | None:
     i = int(above[0])
     while i > 0 and magnitude[i - 1] < magnitude[i]:
         i -= 1
-    return i
+    return i if (i == 0 and magnitude[0] > floor) else i + 1
 
 
 def _onset_of_rise_to_peak(
@@ -184,12 +188,13 @@ def hct_from_time_histories(
     time : array (n,)
         Sample times [s], strictly increasing.
     bumper_force : array (n,)
-        Bumper contact force [N] (magnitude or normal component). C is the last sample before it first rises
-        above ``force_floor`` (walked back to the foot of that rise).
+        Bumper contact force [N] (magnitude or normal component). C is the first sample of its first rise
+        above ``force_floor`` (walked back to the foot of that rise, so the floor does not delay it).
     head_acceleration : array (n,) or (n, 3), optional
-        Resultant head acceleration [m/s^2] (or its components). H is the foot of the rise that leads to its
-        maximum after C: the last sample at or below ``rise_level`` of the way from the pre-peak minimum to
-        the peak, walked back while the signal keeps falling steeply (see ``slope_fraction``).
+        Resultant head acceleration [m/s^2] (or its components). H is the start of the rise that leads to its
+        maximum after C (its foot, the last sample before it, as :mod:`pedcert.impact.hct` reports it): from
+        the last sample at or below ``rise_level`` of the way from the pre-peak minimum to the peak, walk back
+        while the signal still rises steeply (see ``slope_fraction``).
     head_contact_force : array (n,), optional
         Head-vehicle contact force [N]; H is its first non-zero sample (the first above ``force_floor``).
     force_floor : float, optional
