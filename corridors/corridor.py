@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pedcert.atomic import atomic_write
-from pedcert.corridors.curves import ForceDeflectionCurve, _read_only, _rows
+from pedcert.corridors.curves import ForceDeflectionCurve, _cell, _number, _read_only, _rows
 from pedcert.corridors.errors import CorridorInputError
 from pedcert.corridors.parameters import LOAD_CASES
 
@@ -317,24 +317,7 @@ def read_corridors_csv(path: str | Path) -> dict[str, Corridor]:
                 file=path,
                 line=number,
             )
-        try:
-            values = [float(cells[index[n]]) for n in _COLUMNS[2:]]
-        except (ValueError, IndexError):
-            raise CorridorInputError(
-                "non-numeric or missing cell",
-                value=",".join(cells),
-                fix="rewrite the corridors file",
-                file=path,
-                line=number,
-            ) from None
-        if not all(math.isfinite(v) for v in values):
-            raise CorridorInputError(
-                "non-finite value",
-                value=",".join(cells),
-                fix="rewrite the corridors file",
-                file=path,
-                line=number,
-            )
+        values = [_number(_cell(cells, index[n], n, path, number), n, path, number) for n in _COLUMNS[2:]]
         data.setdefault((case, branch), []).append(values)
     corridors = {}
     for case in LOAD_CASES:

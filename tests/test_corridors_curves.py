@@ -177,6 +177,12 @@ def test_corridors_csv_round_trip(tmp_path):
             )
     with pytest.raises(CorridorInputError, match="not a corridors file"):
         read_corridors_csv(write(tmp_path, "x.csv", GOOD))
+    lines = path.read_text().splitlines()
+    row = next(i for i, text in enumerate(lines) if text.startswith("spoiler_CL,loading"))
+    lines[row] = lines[row].replace("spoiler_CL,loading,", "spoiler_CL,loading,abc", 1)
+    broken = write(tmp_path, "broken.csv", "\n".join(lines))
+    with pytest.raises(CorridorInputError, match=rf"broken\.csv:{row + 1}: non-numeric"):
+        read_corridors_csv(broken)
 
 
 def test_min_count_and_step_are_validated():
