@@ -5,7 +5,8 @@ A *sweep* runs one picklable, module-level case function over a list of :class:`
 
 - by default a local :class:`~concurrent.futures.ProcessPoolExecutor` on all cores;
 - with ``scheduler="tcp://HOST:PORT"`` the executor of a ``dask.distributed.Client`` connected to that
-  scheduler, so the same command scales out to a cluster (``pip install 'pedcert[cluster]'``);
+  scheduler, so the same command scales out to a cluster (``pip install 'pedcert[cluster]'``; every worker
+  needs the same pedcert installed, results travel back to this process, so workers need no shared disk);
 - or any executor the caller passes (a ``LocalCluster``'s client executor, a thread pool in a notebook).
 
 Output folder layout (``out_dir``)::
