@@ -92,11 +92,12 @@ def _signed(value: float) -> str:
 
 
 def shortfall_message(targets: PostureTargets, missed: tuple[TargetResidual, ...], extra: str = "") -> str:
-    """Return the one-paragraph error for targets that cannot be met."""
+    """Return the one-paragraph error for targets that cannot be met, the worst miss (in tolerances) first."""
+    ranked = sorted(missed, key=lambda r: abs(r.residual) / r.tolerance, reverse=True)
     parts = [
         f"{r.name} ({r.description}): requested {r.requested:.1f} {r.unit}, best reachable {r.achieved:.1f} "
-        f"{r.unit}, short by {abs(r.residual):.2f} {r.unit} (tolerance {r.tolerance:g} {r.unit})"
-        for r in missed
+        f"{r.unit}, off by {abs(r.residual):.2f} {r.unit} (tolerance {r.tolerance:g} {r.unit})"
+        for r in ranked
     ]
     return f"{targets.label}: {len(missed)} target(s) cannot be met: " + "; ".join(parts) + extra
 

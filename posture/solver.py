@@ -621,7 +621,7 @@ def solve_posture(
     )
     missed = tuple(res for res in result.residuals if not res.ok)
     if missed:
-        extra = f"; binding: {', '.join(limits)}" if limits else ""
+        extra = f"; limits reached: {', '.join(limits)}" if limits else ""
         if fixed:
             extra += f"; fixed scale factors {fixed}"
         raise TargetsNotMetError(

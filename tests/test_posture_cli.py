@@ -33,7 +33,7 @@ def test_bad_fix_scale_is_one_line_and_exit_2(capsys):
 def test_unreachable_without_scaling_names_the_target(capsys, tmp_path):
     assert main(["posture", "--no-scaling", "-o", str(tmp_path / "p.json")]) == 2
     line = _one_line_error(capsys)
-    assert "HC_z (HC height)" in line and "short by" in line
+    assert "HC_z (HC height)" in line and "off by" in line
     assert not (tmp_path / "p.json").exists()
 
 

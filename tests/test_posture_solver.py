@@ -141,8 +141,11 @@ def test_unreachable_targets_raise_naming_target_and_shortfall(pedestrian, chang
     _, _, residual = error.shortfalls[target]
     assert abs(residual) >= shortfall * 0.5
     message = str(error)
-    assert f"{target} (" in message and "short by" in message and "requested" in message
+    assert f"{target} (" in message and "off by" in message and "requested" in message
     assert isinstance(error.result, PostureResult) and not error.result.ok
+    if target == "G":  # the knee cannot hyperextend: the message says which limit binds
+        assert "right_knee_Z at lower limit 0 deg" in message
+        assert message.index("G (") < message.index("P ("), "the worst miss comes first"
 
 
 def test_fixed_scale_factors_are_honoured_and_reported(pedestrian):
