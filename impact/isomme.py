@@ -13,7 +13,7 @@ Channels (16-character ISO codes; test object ``D`` = the pedestrian, ``1`` = th
 ``D0ACTB0000VHDS?0``        AC (midpoint of the acetabula)
 ``D0KNEE{RI,LE}00VHDS?0``   KR, KL (patella centres)
 ``D0ANKL{RI,LE}00VHDS?0``   MR, ML (inter-malleolar points)
-``D0HEADCG00VHAC{X,Y,Z,R}0`` head (HC) acceleration [m/s^2], components and resultant
+``D0HEADCG00VHAC{X,Y,Z,R}0`` head (HC) acceleration [m/s^2], global frame, components and resultant
 ``D0HEADCG00VHFOR0``        head-vehicle contact force, resultant [N]
 ``10VEHC<NN>0000FOR0``      contact force of vehicle region NN on the pedestrian, resultant [N], numbered
                            along the profile: 01 spoiler, 02 bumper, 03 grill, 04 bonnet leading edge,
@@ -88,17 +88,10 @@ def channel_codes(result: Any) -> dict[str, tuple[np.ndarray, str]]:
             track = result.sensor(name)
             for a, axis in enumerate("XYZ"):
                 channels[f"{code}{axis}0"] = (track[:, a], "m")
-    hc = result.sensor("HC") if "HC" in result.sensors else None
-    if hc is not None and len(result.time) > 2:
-        dt = float(result.time[1] - result.time[0])
-        acc = np.zeros_like(hc)
-        acc[1:-1] = (hc[2:] - 2 * hc[1:-1] + hc[:-2]) / dt**2
-        # The stationary-vehicle view moves with the vehicle; add its acceleration back on x.
-        vx = np.gradient(result.vehicle_speed, dt)
-        acc[:, 0] += vx
-        for a, axis in enumerate("XYZ"):
-            channels[f"D0HEADCG00VHAC{axis}0"] = (acc[:, a], "m/s^2")
-        channels["D0HEADCG00VHACR0"] = (np.asarray(result.head_acceleration), "m/s^2")
+    acc = np.asarray(result.head_acceleration_components)
+    for a, axis in enumerate("XYZ"):
+        channels[f"D0HEADCG00VHAC{axis}0"] = (acc[:, a], "m/s^2")
+    channels["D0HEADCG00VHACR0"] = (np.asarray(result.head_acceleration), "m/s^2")
     channels["D0HEADCG00VHFOR0"] = (np.asarray(result.head_force), "N")
     for region, code in _REGION_CODES.items():
         values = result.total_force if region == "total" else None

@@ -53,6 +53,7 @@ _ARRAYS = (
     "head_force",
     "ground_force",
     "head_acceleration",
+    "head_acceleration_components",
     "energy",
     "outline",
 )
@@ -103,7 +104,10 @@ class ImpactResult:
     ground_force : np.ndarray
         (N,) resultant ground reaction [N].
     head_acceleration : np.ndarray
-        (N,) resultant head (HC) acceleration [m/s^2], unfiltered.
+        (N,) resultant head (HC) acceleration [m/s^2], unfiltered (second differences of HC on the
+        integrator's steps, then sampled onto ``time``).
+    head_acceleration_components : np.ndarray
+        (N, 3) its components (x, y, z), global frame [m/s^2].
     energy : np.ndarray
         (N, len(energy_terms)) energy account [J] (cumulative works, balance error).
     energy_terms : tuple[str, ...]
@@ -158,6 +162,7 @@ class ImpactResult:
     head_force: np.ndarray
     ground_force: np.ndarray
     head_acceleration: np.ndarray
+    head_acceleration_components: np.ndarray
     energy: np.ndarray
     energy_terms: tuple[str, ...]
     outline: np.ndarray

@@ -219,9 +219,10 @@ def _postprocess(
     view = raw.sensors.copy()
     view[:, :, 0] -= displacement_raw[:, None]
     hc = raw.sensors[:, raw.sensor_names.index("HC")]
-    acc_raw = np.zeros(len(raw.time))
+    acc_vec_raw = np.zeros((len(raw.time), 3))
     if len(raw.time) > 2:
-        acc_raw[1:-1] = np.linalg.norm(hc[2:] - 2 * hc[1:-1] + hc[:-2], axis=1) / dt**2
+        acc_vec_raw[1:-1] = (hc[2:] - 2 * hc[1:-1] + hc[:-2]) / dt**2
+    acc_raw = np.linalg.norm(acc_vec_raw, axis=1)
     region_raw = np.linalg.norm(raw.region_force, axis=2)
     total_raw = np.linalg.norm(raw.region_force.sum(axis=1), axis=1)
     head_raw = np.linalg.norm(raw.head_force, axis=1)
@@ -230,13 +231,11 @@ def _postprocess(
     region_force = res(region_raw)
     head_force = res(head_raw)
     head_acc = res(acc_raw)
-    bumper = (
-        region_force[:, vehicle.region_names.index("bumper")] if "bumper" in vehicle.region_names else None
-    )
+    has_bumper = "bumper" in vehicle.region_names
     # Event times on the integrator's own grid (interpolation would smear them by up to one step).
     times = head_contact_times(
         raw.time,
-        region_raw[:, vehicle.region_names.index("bumper")] if bumper is not None else total_raw,
+        region_raw[:, vehicle.region_names.index("bumper")] if has_bumper else total_raw,
         head_raw,
         acc_raw,
     )
@@ -283,6 +282,7 @@ def _postprocess(
         head_force=head_force,
         ground_force=res(ground_raw),
         head_acceleration=head_acc,
+        head_acceleration_components=res(acc_vec_raw),
         energy=res(raw.energy),
         energy_terms=ENERGY_TERMS,
         outline=outline,
