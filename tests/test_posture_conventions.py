@@ -81,16 +81,19 @@ def test_rear_thigh_is_below_90_deg_and_flexion_reduces_the_included_angle():
     assert math.degrees(measure_targets(arm, ("V",))["V"]) == pytest.approx(135.0)
 
 
+_STANDING = {
+    "AC": [0, 0, 0.93], "AC_R": [0, -0.08, 0.93], "AC_L": [0, 0.08, 0.93], "knee_R": [-0.05, -0.08, 0.5],
+    "knee_L": [0.1, 0.08, 0.5], "MR": [-0.15, -0.08, 0.08], "ML": [0.15, 0.08, 0.08],
+    "heel_R": [-0.21, -0.08, 0], "heel_L": [0.1, 0.08, 0], "shoulder_R": [0, -0.2, 1.4],
+    "shoulder_L": [0, 0.2, 1.4], "elbow_R": [0.03, -0.2, 1.12], "elbow_L": [-0.08, 0.2, 1.13],
+    "styloid_R": [0.2, -0.2, 0.92], "styloid_L": [0.0, 0.2, 0.86], "HC": [0.05, 0, 1.68],
+}  # fmt: skip
+
+
 @pytest.mark.parametrize("name", sorted(TARGET_DEFINITIONS))
 def test_target_gradients_match_finite_differences(name):
     rng = np.random.default_rng(sum(map(ord, name)))
-    base = {
-        "AC": [0, 0, 0.93], "AC_R": [0, -0.08, 0.93], "AC_L": [0, 0.08, 0.93], "knee_R": [-0.05, -0.08, 0.5],
-        "knee_L": [0.1, 0.08, 0.5], "MR": [-0.15, -0.08, 0.08], "ML": [0.15, 0.08, 0.08],
-        "heel_R": [-0.21, -0.08, 0], "heel_L": [0.1, 0.08, 0], "shoulder_R": [0, -0.2, 1.4],
-        "shoulder_L": [0, 0.2, 1.4], "elbow_R": [0.03, -0.2, 1.12], "elbow_L": [-0.08, 0.2, 1.13],
-        "styloid_R": [0.2, -0.2, 0.92], "styloid_L": [0.0, 0.2, 0.86], "HC": [0.05, 0, 1.68],
-    }  # fmt: skip
+    base = _STANDING
     marks = {k: np.asarray(v, dtype=float) + rng.normal(scale=0.01, size=3) for k, v in base.items()}
     grads = target_gradients(name, marks)
     h = 1e-6
@@ -102,15 +105,6 @@ def test_target_gradients_match_finite_differences(name):
             minus[landmark][axis] -= h
             fd = (measure_targets(plus, (name,))[name] - measure_targets(minus, (name,))[name]) / (2 * h)
             assert grad[axis] == pytest.approx(fd, abs=1e-6), f"{name=} {landmark=} {axis=}"
-
-
-_STANDING = {
-    "AC": [0, 0, 0.93], "AC_R": [0, -0.08, 0.93], "AC_L": [0, 0.08, 0.93], "knee_R": [-0.05, -0.08, 0.5],
-    "knee_L": [0.1, 0.08, 0.5], "MR": [-0.15, -0.08, 0.08], "ML": [0.15, 0.08, 0.08],
-    "heel_R": [-0.21, -0.08, 0], "heel_L": [0.1, 0.08, 0], "shoulder_R": [0, -0.2, 1.4],
-    "shoulder_L": [0, 0.2, 1.4], "elbow_R": [0.03, -0.2, 1.12], "elbow_L": [-0.08, 0.2, 1.13],
-    "styloid_R": [0.2, -0.2, 0.92], "styloid_L": [0.0, 0.2, 0.86], "HC": [0.05, 0, 1.68],
-}  # fmt: skip
 
 
 @given(
