@@ -266,8 +266,16 @@ def open_executor(
         n = (os.cpu_count() or 1) if workers is None else int(workers)
         if n < 1:
             raise SweepInputError(f"workers must be at least 1, got {workers}: pass --workers 1 or more")
-        with cf.ProcessPoolExecutor(max_workers=n) as pool:
+        pool = cf.ProcessPoolExecutor(max_workers=n)
+        try:
             yield pool
+        except BaseException:  # Ctrl-C or an error: do not wait for the cases still running
+            workers_left = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in workers_left:  # their results would be dropped anyway; finished cases are saved
+                process.terminate()
+            raise
+        pool.shutdown(wait=True)
         return
     if not _SCHEDULER.match(scheduler):
         raise SweepInputError(
