@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from pedcert.posture.conventions import TARGET_DEFINITIONS, measure_targets, target_gradients
+from pedcert.posture.conventions import TARGET_DEFINITIONS
 from pedcert.posture.errors import PostureInputError, PostureSolverError, TargetsNotMetError
 from pedcert.posture.pedestrian import SCALE_AXES, SCALE_GROUPS, Pedestrian
 from pedcert.posture.result import PostureResult, shortfall_message
@@ -204,6 +204,7 @@ class _Problem:
             for body, t0, g in self.paths[name]
         ]
         n3 = 3 * len(self.used)
+        self._target_tables(n3)
         self.scale_bodies = sorted({body for _, body, *_ in self.scale_terms})
         self.term_slot = np.array([t[0] for t in self.scale_terms], dtype=int)
         self.term_body = np.array([self.scale_bodies.index(t[1]) for t in self.scale_terms], dtype=int)
@@ -268,6 +269,45 @@ class _Problem:
         self.constant_rows = constant[:, self.keep]
         self.point_support = np.array([support(fid) for fid in self.used_fids])
 
+    def _target_tables(self, n3: int) -> None:
+        """Write every target as ``const + linear . p + sum_s c_s angle_s`` (vectorised conventions).
+
+        ``angle_s`` is the sagittal angle of segment ``s`` (from one landmark to another, atan2(z, x)); the
+        tables restate :mod:`pedcert.posture.conventions` and are checked against it by
+        :meth:`PostureResult.verify` after every solve and by the finite-difference tests.
+        """
+        segments: list[tuple[str, str]] = []
+
+        def segment(start: str, end: str) -> int:
+            if (start, end) not in segments:
+                segments.append((start, end))
+            return segments.index((start, end))
+
+        nt = len(self.names)
+        self.t_const = np.zeros(nt)
+        self.t_linear = np.zeros((nt, n3))
+        coefficients: list[tuple[int, int, float]] = []
+        for k, name in enumerate(self.names):
+            d = TARGET_DEFINITIONS[name]
+            lm = d.landmarks
+            if d.kind == "x_difference":
+                self.t_linear[k, 3 * self.slot[lm[0]]] += 1.0
+                self.t_linear[k, 3 * self.slot[lm[1]]] -= 1.0
+            elif d.kind == "height":
+                self.t_linear[k, 3 * self.slot[lm[0]] + 2] += 1.0
+            elif d.kind == "limb_angle":
+                coefficients.append((k, segment(lm[0], lm[1]), 1.0))
+            else:  # knee: pi - (proximal - distal); elbow: pi - (distal - proximal)
+                sign = 1.0 if d.kind == "knee" else -1.0
+                self.t_const[k] = math.pi
+                coefficients.append((k, segment(lm[1], lm[0]), -sign))
+                coefficients.append((k, segment(lm[2], lm[1]), sign))
+        self.t_angle = np.zeros((nt, len(segments)))
+        for k, s, c in coefficients:
+            self.t_angle[k, s] += c
+        self.seg_from = np.array([self.slot[a] for a, _ in segments], dtype=int)
+        self.seg_to = np.array([self.slot[b] for _, b in segments], dtype=int)
+
     def _scale_path(self, fid: int) -> list[tuple[int, float, int]]:
         """Stretched bodies between a frame and the root: (body joint id, base offset, group index)."""
         base = self._base
@@ -321,10 +361,9 @@ class _Problem:
         oMf = data.oMf
         points = np.array([oMf[fid].translation for fid in self.used_fids])
         flat = points.reshape(-1)
-        pos = {name: points[i] for i, name in enumerate(self.used)}
-        measured = measure_targets(pos, self.names)
-        nt = len(self.names)
-        target_values = np.array([measured[n] for n in self.names]) - self.goal
+        vectors = points[self.seg_to] - points[self.seg_from]  # sagittal segment vectors (segments, 3)
+        angles = np.arctan2(vectors[:, 2], vectors[:, 0])
+        target_values = self.t_const + self.t_linear @ flat + self.t_angle @ angles - self.goal
         axis_values = []
         axis_grads = []
         rotations = {fid: oMf[fid].rotation for fid in self.axis_frames}
@@ -362,11 +401,13 @@ class _Problem:
         block = np.zeros((len(self.used), ng, 3))
         np.add.at(block, (self.term_slot, self.term_group), contributions)
         jl[:, nv:] = block.transpose(0, 2, 1).reshape(3 * len(self.used), ng)
-        gradients = np.zeros((nt, 3 * len(self.used)))
-        for k, name in enumerate(self.names):
-            for landmark, g in target_gradients(name, pos).items():
-                i = 3 * self.slot[landmark]
-                gradients[k, i : i + 3] += g
+        n2 = vectors[:, 0] ** 2 + vectors[:, 2] ** 2
+        d_angle = np.zeros((len(angles), len(self.used), 3))
+        rows = np.arange(len(angles))
+        grad_v = np.stack([-vectors[:, 2] / n2, np.zeros(len(angles)), vectors[:, 0] / n2], axis=1)
+        d_angle[rows, self.seg_to] += grad_v
+        d_angle[rows, self.seg_from] -= grad_v
+        gradients = self.t_linear + self.t_angle @ d_angle.reshape(len(angles), -1)
         axis_rows = np.zeros((len(axis_grads), ncol))
         axis_rows[:, :nv] = np.array(axis_grads)
         jl = jl[:, self.keep]
