@@ -229,3 +229,39 @@ def test_failure_of_the_save_callback_is_recorded_and_leaves_no_folder(tmp_path)
     (failure,) = result.failures
     assert "saving the result failed: OSError: disk full" in failure.error
     assert sorted(p.name for p in (tmp_path / "cases").iterdir()) == [f"{failure.key}.failed.json"]
+
+
+def test_ctrl_c_stops_the_local_pool_at_once_and_keeps_finished_cases(tmp_path):
+    out, log = tmp_path / "sweep", tmp_path / "calls"
+    script = textwrap.dedent(
+        f"""
+        import sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_procedure_sweep import Case, counting_case
+        from pedcert.impact.sweep import run_sweep
+        cases = [Case("quick", {{"k": 1.0, "c": 1.0, "v0": 1.0, "log": {str(log)!r}}})]
+        slow = {{"c": 1.0, "v0": 1.0, "log": {str(log)!r}, "sleep": 30.0}}
+        cases += [Case(f"slow{{k}}", {{"k": 1.0 + k, **slow}}) for k in range(1, 3)]
+        try:
+            run_sweep(counting_case, cases, {str(out)!r}, workers=2, progress=False)
+        except KeyboardInterrupt:
+            sys.exit(130)
+        """
+    )
+    process = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "cases" / "quick" / "case.json").is_file():
+            assert time.monotonic() < deadline and process.poll() is None, "the quick case never finished"
+            time.sleep(0.05)
+        time.sleep(0.5)  # the slow cases are running now
+        start = time.monotonic()
+        process.send_signal(signal.SIGINT)  # the parent only, as `kill -INT <pid>` does
+        code = process.wait(timeout=20)
+        elapsed = time.monotonic() - start
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert code == 130
+    assert elapsed < 10, f"interrupted sweep took {elapsed:.1f} s to stop; the running cases sleep 30 s"
+    assert sorted(p.name for p in (out / "cases").iterdir() if not p.name.startswith(".")) == ["quick"]
