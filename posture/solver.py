@@ -20,8 +20,11 @@ Two tiers of smooth residuals, with exact Jacobians:
    the anatomical neutral, where the ulnar styloid lies 20 mm medial of the elbow), feet parallel to x
    (3 per rad), scale factors close to 1 (10 per unit).
 
-Jacobians: landmark positions use Pinocchio frame Jacobians (``LOCAL_WORLD_ALIGNED``, linear part); sole
-normals and foot axes the angular part (``d(R e) = -[R e]x J_w``); a scale factor stretches translations in
+Jacobians: from Pinocchio's world-frame joint Jacobians (``computeJointJacobians``, ``data.J``), restricted
+to each frame's supporting joints: a landmark moves with ``v + w x p`` (the ``LOCAL_WORLD_ALIGNED`` frame
+Jacobian, all landmarks in one vectorised step); sole normals and foot axes with ``d(R e) = -[R e]x J_w``.
+Targets are sums of landmark coordinates and sagittal segment angles, so their gradients follow from
+``d atan2(z, x) = (-z, 0, x) / (x^2 + z^2)``. A scale factor stretches translations in
 its bodies' frames, so ``dp/ds = sum R_body[:, a] t0[a]`` over the stretched bodies on the landmark's path
 (``a`` the stretched axis, ``t0`` the base offset of the next joint or of the landmark in that body).
 
@@ -65,7 +68,6 @@ _STANCE_DONE = 1e-3
 _DAMPING = 0.1
 #: Largest step of one iteration in any variable [rad, m, -].
 _MAX_STEP = 0.5
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _GROUPS = tuple(SCALE_GROUPS)
 _AXES = tuple(SCALE_AXES[g] for g in _GROUPS)
 #: Joints regularised harder towards neutral: the spine and neck share the trunk lean.
