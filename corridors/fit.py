@@ -285,7 +285,8 @@ class FitResult:
     wall_time
         Wall time of the whole fit (pre-fit, all starts) [s].
     objective
-        Final objective value [-].
+        IPOPT's final objective value [-] (slacks as IPOPT left them: at an "acceptable" stop slightly above
+        the value with optimal slacks).
     starts
         Number of IPOPT starts.
     """
