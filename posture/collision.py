@@ -173,6 +173,8 @@ def stretch_primitive(primitive: CollisionPrimitive, factor: float, axis: int = 
     The centre moves with the stretch; a capsule along y gets ``length * factor`` (radius unchanged, the
     segment gets longer, not thicker); a box gets its y extent scaled; a sphere keeps its radius.
     """
+    if factor == 1.0:
+        return primitive  # frozen: the unstretched primitive serves as it is
     diagonal = np.ones(3)
     diagonal[axis] = factor
     stretch = np.diag(diagonal)
