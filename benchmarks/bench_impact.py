@@ -6,8 +6,9 @@ pedcert: one 250 ms FC 40 km/h run (THUMS posture 3) with the default time step,
 collision primitives (the posture's spheres, capsules and boxes as geoms) against a ground plane and the
 generic vehicle's front as a rigid body on a slide joint with the test mass (boxes along the midsection,
 outer faces on it), from the same initial state, for the same simulated time and the same dt (elliptic
-friction cones, friction 0.3, implicitfast integrator, its default Newton solver). The peer has no foam
-laws, no joint resistance and no energy account, so it does less work per step.
+friction cones, friction 0.3, implicitfast integrator, its default Newton solver, hinge armature 0.01 kg m^2
+as MuJoCo models usually add). The peer has no foam laws, no joint resistance and no energy account, so it
+does less work per step.
 
 Run: ``.venv/bin/python benchmarks/bench_impact.py [--repeat 3] [--dt-ms 0.2]``. Goal: one run in at most
 1 s on one core.
@@ -32,11 +33,14 @@ from pedcert.impact.placement import place_pedestrian
 from pedcert.impact.system import ImpactSystem
 from pedcert.posture import posture_targets, solve_posture
 
+#: Hinge armature of the peer [kg m^2]: without it MuJoCo's light hands go unstable at dt = 0.2 ms.
+ARMATURE = 0.01
+
 
 def peer_run(
     posture, vehicle: GenericVehicle, speed: float, t_end: float, dt: float
-) -> tuple[float, int, float]:
-    """MuJoCo run; return (seconds, steps, final HC height [m])."""
+) -> tuple[float, int, int]:
+    """MuJoCo run; return (seconds, steps, number of instability resets)."""
     pedestrian = posture.pedestrian
     system = ImpactSystem.build(pedestrian, vehicle.test_mass)
     placement = place_pedestrian(system, np.asarray(posture.q), vehicle)
@@ -48,24 +52,32 @@ def peer_run(
         ground=True,
         vehicle=vehicle,
         vehicle_x=0.0,
+        armature=ARMATURE,
     )
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     q = np.asarray(placement.q)[: system.pedestrian_nq]
-    qpos, qvel = mujoco_state(
-        pedestrian.model, pedestrian.model.createData(), q, np.zeros(pedestrian.model.nv)
-    )
+    zero = np.zeros(pedestrian.model.nv)
+    qpos, qvel = mujoco_state(pedestrian.model, pedestrian.model.createData(), q, zero)
     data.qpos[: len(qpos)] = qpos
     data.qvel[: len(qvel)] = qvel
     data.qpos[-1] = placement.x_vehicle
     data.qvel[-1] = speed
     steps = round(t_end / dt)
-    head = model.body("middle_cervical_Y").id
     start = time.perf_counter()
     for _ in range(steps):
         mujoco.mj_step(model, data)
     seconds = time.perf_counter() - start
-    return seconds, steps, float(data.xpos[head][2])
+    return seconds, steps, int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+
+
+def python_speed() -> float:
+    """Seconds for a pure-Python loop of 1e6 additions (about 0.04 s on an idle core): the machine's state."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(1_000_000):
+        total += i
+    return time.perf_counter() - start
 
 
 def main() -> None:
@@ -79,22 +91,27 @@ def main() -> None:
     vehicle = GenericVehicle.load("FC")
     ours, peers = [], []
     result = None
+    resets = 0
     for _ in range(args.repeat):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", HeadImpactWarning)
             result = simulate(vehicle, posture, speed, dt=dt, t_end=t_end)
         ours.append(result.wall_time)
-        seconds, steps, _ = peer_run(posture, vehicle, speed, t_end, dt)
+        seconds, steps, resets = peer_run(posture, vehicle, speed, t_end, dt)
         peers.append(seconds)
     mine, peer = statistics.median(ours), statistics.median(peers)
     n = result.steps - 1
     print(f"FC {args.speed_kmh:g} km/h, {t_end * 1e3:.0f} ms simulated, dt {dt * 1e3:g} ms ({n} steps)")
     print(f"median of {args.repeat} runs; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(
+        f"a pure-Python loop of 1e6 additions takes {python_speed():.3f} s now (about 0.04 s on an idle core)"
+    )
     hct = "none" if result.hct is None else f"{result.hct * 1e3:.1f} ms"
     print(f"  pedcert  : {mine:7.3f} s  {n / mine:8.0f} steps/s   (HCT {hct}; goal: <= 1 s per run)")
     print(
         f"  MuJoCo   : {peer:7.3f} s  {steps / peer:8.0f} steps/s   (same model, primitives, ground, front)"
     )
+    print(f"  MuJoCo instability resets in its last run: {resets} (hinge armature {ARMATURE} kg m^2)")
     print(f"  ratio pedcert / MuJoCo wall time: {mine / peer:.1f}")
 
 

@@ -84,6 +84,7 @@ def pedestrian_mjcf(
     vehicle: Any = None,
     vehicle_x: float = 0.0,
     friction: float = 0.3,
+    armature: float = 0.0,
 ) -> str:
     """Return the MJCF text of the pedestrian model (and optionally its primitives, ground and vehicle).
 
@@ -108,6 +109,9 @@ def pedestrian_mjcf(
         Initial x of the vehicle's foremost point [m].
     friction
         Friction coefficient of every geom [-].
+    armature
+        Rotor inertia added to every hinge [kg m^2] (0: the model exactly; MuJoCo's usual stabiliser of light
+        distal bodies in stiff contact otherwise).
     """
     if model.joints[1].shortname() != "JointModelFreeFlyer":
         raise ImpactInputError("the pedestrian model's root joint must be a free flyer")
@@ -151,8 +155,7 @@ def pedestrian_mjcf(
             else:
                 lines.append(
                     f'{indent}  <joint name={quoteattr(model.names[j])} type="hinge" '
-                    f'axis="{_fmt(_axis(model, j))}"'
-                    ' damping="0" armature="0" limited="false"/>'
+                    f'axis="{_fmt(_axis(model, j))}" damping="0" armature="{armature:.12g}" limited="false"/>'
                 )
         for j in chain[:-1]:
             if model.inertias[j].mass != 0.0:
