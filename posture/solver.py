@@ -121,8 +121,22 @@ def _working_model(pedestrian: Pedestrian) -> list:
     """
     if pedestrian not in _WORKING:
         model = pin.Model(pedestrian.base_model)
-        _WORKING[pedestrian] = [model, model.createData(), None]
+        _WORKING[pedestrian] = [model, model.createData(), None, {}]
     return _WORKING[pedestrian]
+
+
+def _problem_for(
+    pedestrian: Pedestrian, targets: PostureTargets, free: tuple[str, ...], reg: float
+) -> _Problem:
+    """Return the residual structure for these target names, free groups and weights, built once."""
+    cache = _working_model(pedestrian)[3]
+    key = (tuple(n for n in TARGET_COLUMNS if n in targets.values), free, reg)
+    if key not in cache:
+        cache[key] = _Problem(pedestrian, targets, free, reg)
+    problem = cache[key]
+    problem.targets = targets
+    problem.goal = np.array([targets.values[n] for n in problem.names])
+    return problem
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -571,7 +585,7 @@ def solve_posture(
     for group in free:
         i = _GROUPS.index(group)
         scales[i] = min(max(scales[i], lo_s), hi_s)
-    problem = _Problem(pedestrian, targets, free, options.regularization)
+    problem = _problem_for(pedestrian, targets, free, options.regularization)
     q = np.clip(
         q, np.r_[np.full(7, -np.inf), problem.lower[6:]], np.r_[np.full(7, np.inf), problem.upper[6:]]
     )
