@@ -402,23 +402,34 @@ def plot_hct_vs_speed(rows: Sequence[MatrixRow], path: str | os.PathLike[str]) -
             ax.plot(speeds, hcts, "o-", label=vehicle)
     ax.set(xlabel="impact speed [km/h]", ylabel="HCT [ms]", title="head contact time")
     ax.grid(alpha=0.3)
-    ax.legend()
+    if ax.lines:
+        ax.legend()
+    else:
+        ax.text(0.5, 0.5, "no case with head impact", transform=ax.transAxes, ha="center", color="C3")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return Path(path)
 
 
-def plot_trajectory_grid(responses: Mapping[tuple[str, float], Any], path: str | os.PathLike[str]) -> Path:
+def plot_trajectory_grid(
+    responses: Mapping[tuple[str, float], Any],
+    path: str | os.PathLike[str],
+    layout: Sequence[tuple[str, float]] | None = None,
+) -> Path:
     """Grid of head (HC) and other sensor trajectories, one panel per case (rows vehicles, columns speeds).
 
     ``responses`` maps (vehicle, speed_kmh) to a :class:`~pedcert.impact.compare.ModelResponse` (a missing
-    case is drawn as failed); each panel shows the vehicle outline of its response.
+    case is drawn as failed); each panel shows the vehicle outline of its response. ``layout`` lists the
+    (vehicle, speed_kmh) cases to draw (default: those of ``responses``).
     """
     import matplotlib.pyplot as plt
 
-    vehicles = list(dict.fromkeys(v for v, _ in responses))
-    speeds = sorted({s for _, s in responses})
+    layout = list(layout if layout is not None else responses)
+    if not layout:
+        raise ImpactInputError("no cases to draw: give at least one (vehicle, speed_kmh) in layout")
+    vehicles = list(dict.fromkeys(v for v, _ in layout))
+    speeds = sorted({s for _, s in layout})
     fig, axes = plt.subplots(
         len(vehicles),
         len(speeds),
@@ -538,7 +549,8 @@ def write_matrix_plots(result: MatrixResult) -> tuple[Path, Path]:
             folder = result.case_folder(row.vehicle, row.speed_kmh)
             responses[(row.vehicle, row.speed_kmh)] = load_response(folder)
     hct = plot_hct_vs_speed(result.rows, result.out_dir / "hct_vs_speed.png")
-    grid = plot_trajectory_grid(responses, result.out_dir / "trajectories.png")
+    layout = [(row.vehicle, row.speed_kmh) for row in result.rows]
+    grid = plot_trajectory_grid(responses, result.out_dir / "trajectories.png", layout)
     return hct, grid
 
 

@@ -231,3 +231,28 @@ def test_iso_mme_data_set_reads_back_as_the_run(matrix, tmp_path):
     np.testing.assert_allclose(imported.forces["total"], own.forces["total"], rtol=1e-5, atol=1e-3)
     dt = float(own.time[1] - own.time[0])
     assert abs(imported.hct.hct - own.hct.hct) <= 2 * dt, "HCT of the imported data set, within a sample each"
+
+
+def test_compare_matrix_against_a_folder_of_fe_csv_files(matrix, tmp_path):
+    fe = tmp_path / "fe"
+    for key in ("FC_40kmh", "FC_50kmh"):
+        write_response_csv(load_response(matrix / "cases" / key), fe / f"{key}.csv")
+    comparisons = compare_sources(matrix, fe, tmp_path / "out", rate=False, plots=False)
+    assert sorted(comparisons) == ["FC_40kmh", "FC_50kmh"]
+    for key, comparison in comparisons.items():
+        assert comparison.head.within_corridor, key
+        assert max(d.max for d in comparison.distances) < 1e-6, key
+    assert (tmp_path / "out" / "comparison.md").read_text().count("| FC_") == 2
+
+
+def test_a_failing_case_is_listed_in_the_matrix_and_the_rest_is_kept(tmp_path):
+    broken = CaseSettings(options={"no_such_keyword": 1})
+    result = run_matrix(
+        tmp_path, vehicles=["FC"], speeds_kmh=[40], settings=broken, workers=1, progress=False
+    )
+    (row,) = result.rows
+    assert row.status.startswith("failed: TypeError") and row.hct_ms is None
+    assert "no_such_keyword" in result.sweep.summary()
+    assert (tmp_path / "cases" / "FC_40kmh.failed.json").is_file()
+    assert "failed" in (tmp_path / "matrix.md").read_text()
+    assert (tmp_path / "trajectories.png").is_file(), "the plots show the failed case as failed"
