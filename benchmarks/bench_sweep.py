@@ -1,7 +1,10 @@
 """Sweep throughput: impact cases per minute on 1 and 2 local workers and on a 2-worker Dask LocalCluster.
 
 The peer is the 1-worker local process pool, measured in the same run; the scaling efficiency of an executor
-with n workers is its throughput over n times the peer's (goal: at least 85 % on 2 workers).
+with n workers is its throughput over n times the peer's (goal: at least 85 % on 2 workers). The busy column
+is the sum of the case wall times on the workers over n times the sweep's wall time: how much of the workers'
+time the sweep engine keeps filled with cases (its own overhead: scheduling, pickling, saving in the parent).
+Efficiency below busy means the cases themselves ran slower in parallel (shared cores, memory bandwidth).
 
 Each executor is warmed up first (one case per worker: imports, model building), then times the same cases
 (real ``pedcert.impact.simulate`` runs, the posture solved once in this process and shipped as payload) in a
@@ -27,8 +30,8 @@ def _cases(vehicles, speeds, posture, tag):
     return [impact_case(case_key(v, s, tag), v, s, posture) for v in vehicles for s in speeds]
 
 
-def _throughput(executor, workers, posture, cases, root: Path, label: str) -> float:
-    """Cases per minute of ``cases`` on a warmed-up executor."""
+def _throughput(executor, workers, posture, cases, root: Path, label: str) -> tuple[float, float]:
+    """Cases per minute of ``cases`` on a warmed-up executor, and the workers' busy fraction."""
     warm = _cases(["FC"], [40.0 + k for k in range(workers)], posture, "warm")
     run_sweep(
         run_impact_case,
@@ -44,7 +47,8 @@ def _throughput(executor, workers, posture, cases, root: Path, label: str) -> fl
     )
     wall = time.perf_counter() - start
     result.raise_if_failed()
-    return 60.0 * len(cases) / wall
+    busy = sum(o.elapsed for o in result.outcomes) / (workers * wall)
+    return 60.0 * len(cases) / wall, busy
 
 
 def main() -> None:
@@ -56,10 +60,11 @@ def main() -> None:
     from pedcert.posture.solver import solve_posture
     from pedcert.posture.targets import posture_targets
 
+    load = os.getloadavg()[0]
     posture = PostureSpec.from_result(solve_posture(posture_targets("THUMS", 3)))
     cases = _cases(args.vehicles, args.speeds_kmh, posture, "bench")
-    print(f"{len(cases)} impact cases (250 ms each), {os.cpu_count()} cores, load average {os.getloadavg()}")
-    rates: dict[str, float] = {}
+    print(f"{len(cases)} impact cases (250 ms each), {os.cpu_count()} cores, load average {load:.2f} before")
+    rates: dict[str, tuple[float, float]] = {}
     with tempfile.TemporaryDirectory() as folder:
         root = Path(folder)
         for workers in (1, 2):
@@ -76,11 +81,17 @@ def main() -> None:
         ):
             rate = _throughput(client.get_executor(), 2, posture, cases, root, "dask2")
             rates["Dask LocalCluster, 2 workers"] = rate
-    peer = rates["local pool, 1 worker(s)"]
-    print(f"{'executor':<32} {'cases/min':>10} {'vs 1 worker':>12} {'efficiency':>11}")
-    for label, rate in rates.items():
+    peer = rates["local pool, 1 worker(s)"][0]
+    print(f"{'executor':<32} {'cases/min':>10} {'vs 1 worker':>12} {'efficiency':>11} {'busy':>7}")
+    for label, (rate, busy) in rates.items():
         n = 1 if "1 worker" in label else 2
-        print(f"{label:<32} {rate:>10.1f} {rate / peer:>11.2f}x {100 * rate / (n * peer):>10.1f}%")
+        efficiency = 100 * rate / (n * peer)
+        print(f"{label:<32} {rate:>10.1f} {rate / peer:>11.2f}x {efficiency:>10.1f}% {100 * busy:>6.1f}%")
+    if load > 0.5:
+        print(f"note: load average {load:.1f} before the run: other processes share the cores, so the")
+        print(
+            "      efficiency understates an idle machine's; rerun on an idle machine for the scaling figure"
+        )
 
 
 if __name__ == "__main__":
