@@ -256,26 +256,13 @@ class _Contacts:
             )
         jf = stack[frame_slot]
         lever = self.point - origins[frame_slot]
-        lin, ang = jf[:, :3], jf[:, 3:]
-        # Velocity of the contact point: v_o + w x r = v_o - r x w.
-        cross = np.stack(
-            [
-                lever[:, 1, None] * ang[:, 2] - lever[:, 2, None] * ang[:, 1],
-                lever[:, 2, None] * ang[:, 0] - lever[:, 0, None] * ang[:, 2],
-                lever[:, 0, None] * ang[:, 1] - lever[:, 1, None] * ang[:, 0],
-            ],
-            axis=1,
-        )
-        jc = lin - cross
-        jc[self.kind != 0, 0, iv_vehicle] -= 1.0  # relative to the vehicle
-        rows = np.stack(
-            [
-                np.einsum("ck,ckv->cv", self.normal, jc),
-                np.einsum("ck,ckv->cv", self.tangent1, jc),
-                np.einsum("ck,ckv->cv", self.tangent2, jc),
-            ],
-            axis=1,
-        )
+        # Velocity of the contact point: v_o + w x r, so d . v = d . v_o + (r x d) . w for a direction d:
+        # one 6-vector (d, r x d) per direction contracts the frame Jacobian (C, 6, nv) directly.
+        directions = np.stack([self.normal, self.tangent1, self.tangent2], axis=1)  # (C, 3, 3)
+        weights = np.concatenate([directions, np.cross(lever[:, None, :], directions)], axis=2)  # (C, 3, 6)
+        rows = np.einsum("cdk,ckv->cdv", weights, jf)
+        on_vehicle = self.kind != 0
+        rows[on_vehicle, :, iv_vehicle] -= directions[on_vehicle, :, 0]  # relative to the vehicle (+x)
         return rows.reshape(-1, model.nv)
 
 
