@@ -259,7 +259,10 @@ class _Contacts:
         # Velocity of the contact point: v_o + w x r, so d . v = d . v_o + (r x d) . w for a direction d:
         # one 6-vector (d, r x d) per direction contracts the frame Jacobian (C, 6, nv) directly.
         directions = np.stack([self.normal, self.tangent1, self.tangent2], axis=1)  # (C, 3, 3)
-        weights = np.concatenate([directions, np.cross(lever[:, None, :], directions)], axis=2)  # (C, 3, 6)
+        rx, ry, rz = lever[:, 0, None], lever[:, 1, None], lever[:, 2, None]
+        dx, dy, dz = directions[:, :, 0], directions[:, :, 1], directions[:, :, 2]
+        moment = np.stack([ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx], axis=2)  # r x d
+        weights = np.concatenate([directions, moment], axis=2)  # (C, 3, 6)
         rows = np.einsum("cdk,ckv->cdv", weights, jf)
         on_vehicle = self.kind != 0
         rows[on_vehicle, :, iv_vehicle] -= directions[on_vehicle, :, 0]  # relative to the vehicle (+x)
