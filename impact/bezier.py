@@ -80,6 +80,12 @@ class BezierProfile:
     _chord_direction: np.ndarray = field(init=False, repr=False)
     _chord_length: np.ndarray = field(init=False, repr=False)
     _vertex_normal: np.ndarray = field(init=False, repr=False)
+    _coarse: tuple = field(init=False, repr=False, compare=False)
+    _candidates: np.ndarray = field(init=False, repr=False, compare=False)
+    _chord_start_x: np.ndarray = field(init=False, repr=False, compare=False)
+    _chord_start_z: np.ndarray = field(init=False, repr=False, compare=False)
+    _chord_dx: np.ndarray = field(init=False, repr=False, compare=False)
+    _chord_dz: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         knots = np.asarray(self.knots, dtype=float)
@@ -139,6 +145,20 @@ class BezierProfile:
         object.__setattr__(self, "_chord_direction", _readonly(direction))
         object.__setattr__(self, "_chord_length", _readonly(edge_length))
         object.__setattr__(self, "_vertex_normal", _readonly(vertex_normal))
+        # Search structures of distance(): the coarse chords (every _COARSE-th vertex) as row vectors, and
+        # for each coarse chord the fine chords of it and its two neighbours.
+        m = _COARSE
+        cx, cz = poly[::m, 0], poly[::m, 1]
+        cex, cez = np.diff(cx), np.diff(cz)
+        cel = np.hypot(cex, cez)
+        coarse = (cx[None, :-1], cz[None, :-1], (cex / cel)[None], (cez / cel)[None], cel[None])
+        object.__setattr__(self, "_coarse", coarse)
+        cand = (np.arange(len(cel))[:, None] - 1) * m + np.arange(3 * m)[None, :]
+        object.__setattr__(self, "_candidates", np.clip(cand, 0, len(edge_length) - 1))
+        object.__setattr__(self, "_chord_start_x", _readonly(poly[:-1, 0]))
+        object.__setattr__(self, "_chord_start_z", _readonly(poly[:-1, 1]))
+        object.__setattr__(self, "_chord_dx", _readonly(direction[:, 0]))
+        object.__setattr__(self, "_chord_dz", _readonly(direction[:, 1]))
 
     @staticmethod
     def _bezier(ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -176,23 +196,17 @@ class BezierProfile:
         """
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         px, pz = p[:, :1], p[:, 1:]
-        m = _COARSE
-        cx, cz = self.polyline[::m, 0], self.polyline[::m, 1]
-        ex, ez = np.diff(cx), np.diff(cz)
-        el = np.hypot(ex, ez)
-        ex, ez = ex / el, ez / el
-        rx, rz = px - cx[:-1], pz - cz[:-1]
-        s = np.clip(rx * ex + rz * ez, 0.0, el)
+        cx, cz, ex, ez, el = self._coarse
+        rx, rz = px - cx, pz - cz
+        s = np.minimum(np.maximum(rx * ex + rz * ez, 0.0), el)
         dx, dz = rx - s * ex, rz - s * ez
         kc = np.argmin(dx * dx + dz * dz, axis=1)
-        n_edges = len(self._chord_length)
-        cand = (kc[:, None] - 1) * m + np.arange(3 * m)[None, :]
-        cand = np.clip(cand, 0, n_edges - 1)
-        ax, az = self.polyline[cand, 0], self.polyline[cand, 1]
-        fx, fz = self._chord_direction[cand, 0], self._chord_direction[cand, 1]
+        cand = self._candidates[kc]
+        ax, az = self._chord_start_x[cand], self._chord_start_z[cand]
+        fx, fz = self._chord_dx[cand], self._chord_dz[cand]
         length = self._chord_length[cand]
         rx, rz = px - ax, pz - az
-        s = np.clip(rx * fx + rz * fz, 0.0, length)
+        s = np.minimum(np.maximum(rx * fx + rz * fz, 0.0), length)
         dx, dz = rx - s * fx, rz - s * fz
         d2 = dx * dx + dz * dz
         j = np.argmin(d2, axis=1)
