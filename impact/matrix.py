@@ -68,7 +68,9 @@ class PostureSpec:
     """Which posture a case starts from.
 
     Either a row of the posture table (``model``, ``posture_id``), optionally with some targets replaced
-    (``overrides`` in the table's units: lengths [mm], angles [deg]), solved by inverse kinematics on the
+    (``overrides`` in the table's units: lengths [mm], angles [deg]) and some left free (``released``: target
+    names the inverse kinematics does not impose, e.g. the thigh angles when the stride varies), solved by
+    inverse kinematics on the
     worker; or an already solved posture (``posture_json``: the text of ``PostureResult.save_json``), used as
     it is.
     """
@@ -76,6 +78,7 @@ class PostureSpec:
     model: str = "THUMS"
     posture_id: int = 3
     overrides: Mapping[str, float] = field(default_factory=dict)
+    released: tuple[str, ...] = ()
     posture_json: str | None = None
 
     @classmethod
@@ -111,6 +114,8 @@ class PostureSpec:
         """Short name: ``THUMS:3``, ``THUMS:3 P=305mm``."""
         base = f"{self.model}:{self.posture_id}"
         extra = " ".join(f"{k}={v:g}" for k, v in sorted(self.overrides.items()))
+        if self.released:
+            extra += " free " + ",".join(self.released)
         return f"{base} {extra}".strip()
 
     @property
@@ -127,6 +132,8 @@ class PostureSpec:
         params: dict[str, Any] = {"model": self.model, "id": self.posture_id}
         if self.overrides:
             params["overrides"] = {k: float(v) for k, v in sorted(self.overrides.items())}
+        if self.released:
+            params["released"] = sorted(self.released)
         if self.posture_json is not None:
             params["sha256"] = self.digest
         return params
@@ -249,6 +256,9 @@ def _posture(key: str) -> Any:
     targets = posture_targets(spec["model"], int(spec["id"]))
     if spec.get("overrides"):
         targets = targets.with_values(**spec["overrides"])
+    if spec.get("released"):
+        kept = {k: v for k, v in targets.values.items() if k not in spec["released"]}
+        targets = type(targets)(kept, targets.model, targets.posture_id, targets.source)
     return solve_posture(targets)
 
 

@@ -7,10 +7,14 @@ and the impact simulation, then reports the HCT mean, standard deviation and 5-9
 
 Sampled targets (Latin hypercube, uniform within the bounds; seeded, so a rerun resumes the same samples):
 
-- ``P`` heel-to-heel distance: 300 to 320 mm (procedure section 4: 310 +/- 10 mm);
-- ``K, M`` upper-leg angles, ``G, H`` knee flexion, ``T, U`` upper-arm angles, ``V, W`` elbow flexion: the
-  row's value +/- 2 deg (*project assumption*: the positioning repeatability of an HBM pre-simulation; change
-  it with :class:`PostureTolerances`).
+- ``P`` heel-to-heel distance: 300 to 320 mm (procedure section 4: 310 +/- 10 mm), with ``PR_x`` (right heel
+  to AC) scaled in proportion, so the AC keeps its place between the heels;
+- ``G, H`` knee flexion, ``T, U`` upper-arm angles, ``V, W`` elbow flexion: the row's value +/- 2 deg
+  (*project assumption*: the positioning repeatability of an HBM pre-simulation; change it with
+  :class:`PostureTolerances`);
+- ``K, M`` upper-leg angles are *released*: with the segment lengths, the knee angles and the AC height they
+  fix the stride, so they follow from the sampled ``P`` (the inverse kinematics finds them; imposing them
+  too makes most samples unreachable).
 
 A sample whose targets the inverse kinematics cannot meet fails like any case (recorded, the others go on)
 and is left out of the statistics, which say how many samples they rest on.
@@ -46,6 +50,7 @@ from pedcert.impact.sweep import SweepResult, run_sweep
 __all__ = ["HctDistribution", "PostureTolerances", "UncertaintyResult", "run_uncertainty", "sample_postures"]
 
 _ANGLES = ("K", "M", "G", "H", "T", "U", "V", "W")
+_VARIED = ("G", "H", "T", "U", "V", "W")
 
 
 @dataclass(frozen=True)
@@ -58,11 +63,14 @@ class PostureTolerances:
         Range of ``P`` [mm] (procedure section 4: 310 +/- 10 mm).
     angle_deg : Mapping[str, float]
         Half-width [deg] of the uniform variation of each angle target about the row's value (*project
-        assumption*: 2 deg for the leg and arm angles).
+        assumption*: 2 deg for the knee and arm angles).
+    released : tuple[str, ...]
+        Targets not imposed (default the thigh angles K, M, which follow from the stride).
     """
 
     heel_to_heel_mm: tuple[float, float] = (300.0, 320.0)
-    angle_deg: Mapping[str, float] = field(default_factory=lambda: dict.fromkeys(_ANGLES, 2.0))
+    angle_deg: Mapping[str, float] = field(default_factory=lambda: dict.fromkeys(_VARIED, 2.0))
+    released: tuple[str, ...] = ("K", "M")
 
     def __post_init__(self) -> None:
         low, high = self.heel_to_heel_mm
@@ -70,6 +78,9 @@ class PostureTolerances:
             raise ImpactInputError(
                 f"heel-to-heel range {self.heel_to_heel_mm} mm must satisfy 0 < low <= high"
             )
+        for name in self.released:
+            if name in self.angle_deg:
+                raise ImpactInputError(f"target {name} is both varied and released: do one or the other")
         for name, width in self.angle_deg.items():
             if name not in _ANGLES or not (math.isfinite(width) and width >= 0):
                 raise ImpactInputError(
@@ -102,12 +113,14 @@ def sample_postures(
     highs = [tolerances.heel_to_heel_mm[1]] + [row[a] + tolerances.angle_deg[a] for a in names[1:]]
     unit = qmc.LatinHypercube(d=len(names), seed=seed).random(n)
     values = qmc.scale(unit, lows, np.maximum(highs, np.nextafter(lows, np.inf)))
-    return [
-        PostureSpec(
-            base.model, base.posture_id, {k: round(float(v), 3) for k, v in zip(names, sample, strict=True)}
-        )
-        for sample in values
-    ]
+    released = tuple(r for r in tolerances.released if r in row)
+    samples = []
+    for sample in values:
+        overrides = {k: round(float(v), 3) for k, v in zip(names, sample, strict=True)}
+        if "PR_x" in row:
+            overrides["PR_x"] = round(row["PR_x"] * overrides["P"] / row["P"], 3)
+        samples.append(PostureSpec(base.model, base.posture_id, overrides, released=released))
+    return samples
 
 
 @dataclass(frozen=True)
@@ -237,7 +250,7 @@ def _write_outputs(result: UncertaintyResult, plots: bool) -> None:
     names = list(result.samples[0].overrides)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["sample", *[f"{k}_{'mm' if k == 'P' else 'deg'}" for k in names], "hct_ms"])
+    writer.writerow(["sample", *[f"{k}_{'mm' if k in ('P', 'PR_x') else 'deg'}" for k in names], "hct_ms"])
     for k, (spec, hct) in enumerate(zip(result.samples, result.hct_ms, strict=True)):
         writer.writerow(
             [k, *[f"{spec.overrides[a]:.3f}" for a in names], "" if hct is None else f"{hct:.4f}"]

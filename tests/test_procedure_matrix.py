@@ -157,6 +157,11 @@ def test_posture_samples_stay_within_the_tolerances():
     assert np.ptp(heel) > 15.0, "the Latin hypercube must cover the heel-to-heel range"
     knee = np.array([s.overrides["G"] for s in samples])
     assert np.all(np.abs(knee - 166.0) <= 2.0)
+    # The thigh angles follow from the stride; the right heel keeps its share of it.
+    assert all(s.released == ("K", "M") and "K" not in s.overrides for s in samples)
+    np.testing.assert_allclose(
+        [s.overrides["PR_x"] / s.overrides["P"] for s in samples], 216 / 316, rtol=1e-4
+    )
     assert sample_postures(5, seed=7) == sample_postures(5, seed=7), (
         "seeded: a rerun resumes the same samples"
     )
