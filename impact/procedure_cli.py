@@ -197,8 +197,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     uncertainty = subparsers.add_parser(
         "uncertainty",
         help="HCT distribution over postures sampled within the procedure's tolerances",
-        description="Sample postures (heel-to-heel 300-320 mm, leg and arm angles +/- 2 deg about the row), "
-        "solve and simulate each, report HCT mean, SD and 5-95 %% range with a histogram. Resumable.",
+        description="Sample postures about the row (heel-to-heel 300-320 mm with the thigh angles following, "
+        "knee and arm angles +/- 2 deg), solve and simulate each, report HCT mean, SD and 5-95 %% range with "
+        "a histogram. Resumable.",
     )
     uncertainty.add_argument("--vehicle", default="FC", help="vehicle category (default FC)")
     uncertainty.add_argument("--speed-kmh", type=float, default=40.0, help="impact speed [km/h] (default 40)")
