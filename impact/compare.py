@@ -37,7 +37,7 @@ import csv
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +65,7 @@ __all__ = [
     "plot_overlays",
     "read_response_csv",
     "read_response_isomme",
+    "shift_time",
     "trajectory_distances",
     "write_response_csv",
 ]
@@ -908,6 +909,33 @@ class ModelComparison:
         return out
 
 
+def _contact_time(response: ModelResponse) -> float:
+    if response.hct is None or response.hct.c_time is None:
+        raise ComparisonInputError(
+            f"{response.name}: no first bumper contact C (no bumper force or HCT), so it cannot be aligned "
+            "on contact: compare without alignment"
+        )
+    return response.hct.c_time
+
+
+def shift_time(response: ModelResponse, shift: float) -> ModelResponse:
+    """Return the response with its clock moved by ``shift`` [s] (its HCT event times too)."""
+
+    def moved(value: float | None) -> float | None:
+        return None if value is None else value + shift
+
+    hct = response.hct
+    if hct is not None:
+        hct = replace(
+            hct,
+            c_time=moved(hct.c_time),
+            h_time=moved(hct.h_time),
+            h_from_acceleration=moved(hct.h_from_acceleration),
+            h_from_contact_force=moved(hct.h_from_contact_force),
+        )
+    return replace(response, time=response.time + shift, hct=hct)
+
+
 def compare_responses(
     reference: ModelResponse,
     other: ModelResponse,
@@ -915,6 +943,7 @@ def compare_responses(
     sensors: Sequence[str] | None = None,
     rate: bool = True,
     corridor: float = SAE_J2868_CORRIDOR,
+    align_on_contact: bool = False,
 ) -> ModelComparison:
     """Compare ``other`` against ``reference`` (procedure section 5 and ISO/TS 18571).
 
@@ -928,7 +957,12 @@ def compare_responses(
         Compute the ISO/TS 18571 ratings (a fraction of a second per signal at 2500 samples).
     corridor : float
         Head-position corridor as a fraction of the head path length (SAE J2868: 0.15).
+    align_on_contact : bool
+        Shift ``other`` in time so that its first bumper contact C falls on the reference's (for an FE
+        output whose clock starts before contact); HCTs are differences and do not change.
     """
+    if align_on_contact:
+        other = shift_time(other, _contact_time(reference) - _contact_time(other))
     common = [s for s in reference.trajectories if s in other.trajectories]
     only = sorted(set(reference.trajectories) ^ set(other.trajectories))
     hct_a = reference.hct.hct if reference.hct else None
@@ -1150,12 +1184,13 @@ def compare_sources(
     *,
     rate: bool = True,
     plots: bool = True,
+    align_on_contact: bool = False,
 ) -> dict[str, ModelComparison]:
     """Compare two sides (see :func:`open_source`) case by case and write the outputs to ``out_dir``.
 
     Cases are paired by key; when each side holds exactly one response they are paired whatever their keys.
     Writes ``comparison.json`` (every figure, edge units), ``comparison.md`` (the table) and, with ``plots``,
-    ``overlay_<key>.png``.
+    ``overlay_<key>.png``. ``align_on_contact`` shifts each B in time onto A's first bumper contact.
     """
     import json
 
@@ -1178,6 +1213,10 @@ def compare_sources(
             )
         pairs = {k: (a[k], b[k]) for k in common}
     out = Path(out_dir)
+    if align_on_contact:  # shifted once, so that the overlays show what was compared
+        pairs = {
+            k: (ra, shift_time(rb, _contact_time(ra) - _contact_time(rb))) for k, (ra, rb) in pairs.items()
+        }
     comparisons = {key: compare_responses(ra, rb, rate=rate) for key, (ra, rb) in pairs.items()}
     write_text(
         out / "comparison.json",

@@ -134,7 +134,9 @@ def _run_uncertainty(args: argparse.Namespace) -> int:
 def _run_compare(args: argparse.Namespace) -> int:
     from pedcert.impact.compare import compare_sources, comparison_table
 
-    comparisons = compare_sources(args.reference, args.other, args.output, rate=not args.no_iso)
+    comparisons = compare_sources(
+        args.reference, args.other, args.output, rate=not args.no_iso, align_on_contact=args.align_on_contact
+    )
     for comparison in comparisons.values():
         print("\n".join(comparison.lines()))
     print(comparison_table(comparisons).markdown())
@@ -192,6 +194,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     compare.add_argument("other", help="model B, compared against A")
     compare.add_argument("-o", "--output", default="compare", help="output folder (default compare/)")
     compare.add_argument("--no-iso", action="store_true", help="skip the ISO/TS 18571 ratings (faster)")
+    compare.add_argument(
+        "--align-on-contact",
+        action="store_true",
+        help="shift B in time so that its first bumper contact falls on A's (FE clocks that start earlier)",
+    )
     compare.set_defaults(handler=_run_compare)
 
     uncertainty = subparsers.add_parser(

@@ -19,6 +19,7 @@ from pedcert.impact.compare import (
     path_length,
     plot_overlays,
     read_response_csv,
+    shift_time,
     trajectory_distances,
     write_response_csv,
 )
@@ -278,3 +279,15 @@ def test_response_arrays_are_read_only_and_validated():
     with pytest.raises(ComparisonInputError, match=r"expected \(3, 3\)"):
         ModelResponse("x", [0.0, 1.0, 2.0], {"HC": np.zeros((3, 2))}, {})
     assert G0 == pytest.approx(9.80665)
+
+
+def test_alignment_on_first_contact_removes_a_clock_offset():
+    ref = response()
+    late = shift_time(response("FE, clock started 5 ms before contact"), 0.005)
+    np.testing.assert_allclose(late.hct.c_time, ref.hct.c_time + 0.005)
+    assert late.hct.hct == pytest.approx(ref.hct.hct), "HCT is a difference of event times"
+    offset = compare_responses(ref, late, rate=False)
+    aligned = compare_responses(ref, late, rate=False, align_on_contact=True)
+    assert max(d.max for d in offset.distances) > 0.01
+    assert max(d.max for d in aligned.distances) < 1e-9
+    assert aligned.hct_difference == pytest.approx(0.0, abs=1e-12)
