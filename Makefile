@@ -14,9 +14,12 @@ install: $(STAMP)
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
+# pyisomme (ISO-MME files) pins numpy~=1.26 in its metadata but works with numpy 2, which pin 4.1 needs;
+# what it imports is in the dev extra, so it is installed without its pins.
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --no-deps 'pyisomme==1.1.0'
 	touch $(STAMP)
 
 demo: $(STAMP)
