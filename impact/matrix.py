@@ -81,6 +81,19 @@ class PostureSpec:
     released: tuple[str, ...] = ()
     posture_json: str | None = None
 
+    def __post_init__(self) -> None:
+        from pedcert.posture.targets import TARGET_COLUMNS
+
+        if isinstance(self.released, str) or not all(r in TARGET_COLUMNS for r in self.released):
+            raise ImpactInputError(
+                f"released targets {self.released!r} must be names of {list(TARGET_COLUMNS)}, e.g. ('K', 'M')"
+            )
+        object.__setattr__(self, "released", tuple(self.released))
+        if self.posture_json is not None and not isinstance(self.posture_json, str):
+            raise ImpactInputError(
+                "posture_json must be the text of a posture file (PostureResult.save_json)"
+            )
+
     @classmethod
     def parse(cls, text: str) -> PostureSpec:
         """Parse ``MODEL:ID`` (``THUMS:3``)."""
@@ -95,7 +108,7 @@ class PostureSpec:
         path = Path(path)
         if not path.is_file():
             raise ImpactInputError(f"posture file {path} does not exist: write one with 'pedcert posture'")
-        return cls("file", 0, {}, path.read_text(encoding="utf-8"))
+        return cls("file", 0, posture_json=path.read_text(encoding="utf-8"))
 
     @classmethod
     def from_result(cls, posture: Any) -> PostureSpec:
@@ -107,7 +120,7 @@ class PostureSpec:
         targets = getattr(posture, "targets", None)
         model = getattr(targets, "model", "solved")
         posture_id = getattr(targets, "posture_id", None) or 0
-        return cls(model, int(posture_id), {}, text)
+        return cls(model, int(posture_id), posture_json=text)
 
     @property
     def label(self) -> str:

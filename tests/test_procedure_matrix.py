@@ -261,3 +261,25 @@ def test_a_failing_case_is_listed_in_the_matrix_and_the_rest_is_kept(tmp_path):
     assert (tmp_path / "cases" / "FC_40kmh.failed.json").is_file()
     assert "failed" in (tmp_path / "matrix.md").read_text()
     assert (tmp_path / "trajectories.png").is_file(), "the plots show the failed case as failed"
+
+
+def test_a_solved_posture_travels_as_payload_named_by_its_digest(tmp_path):
+    from pedcert.impact import matrix as matrix_module
+    from pedcert.posture.result import load_posture
+    from pedcert.posture.solver import solve_posture
+    from pedcert.posture.targets import posture_targets
+
+    solved = solve_posture(posture_targets("THUMS", 3))
+    spec = PostureSpec.from_result(solved)
+    case = matrix_module.impact_case("FC_40kmh", "FC", 40.0, spec)
+    assert case.params["posture"]["sha256"] == spec.digest and "posture_json" not in case.params
+    assert json.loads(case.payload["posture_json"])["q"] == pytest.approx(list(solved.q))
+    worker_spec = {**case.params["posture"], "json": case.payload["posture_json"]}
+    on_worker = matrix_module._posture(json.dumps(worker_spec, sort_keys=True))
+    np.testing.assert_allclose(on_worker.q, solved.q, atol=1e-12, err_msg="posture rebuilt on the worker")
+    solved.save_json(tmp_path / "posture.json")
+    from_file = PostureSpec.from_file(tmp_path / "posture.json")
+    assert from_file.digest == spec.digest, "the digest ignores nothing but the solver's statistics"
+    np.testing.assert_allclose(load_posture(tmp_path / "posture.json").q, solved.q, atol=1e-12)
+    with pytest.raises(ImpactInputError, match="released targets"):
+        PostureSpec("THUMS", 3, released=("nope",))
