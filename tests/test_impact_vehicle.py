@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import tomllib
+from importlib.resources import files
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from conftest import SHARED_REFERENCE
 from pedcert.errors import InputError
 from pedcert.impact.vehicle import CATEGORIES, GenericVehicle
 
-REFERENCE = tomllib.loads((SHARED_REFERENCE / "gv_profiles.toml").read_text())
+# The packaged copy of the reference profiles (test_packaging checks it equals the shared reference file).
+REFERENCE = tomllib.loads(files("pedcert.impact").joinpath("data", "gv_profiles.toml").read_text())
 
 
 @pytest.mark.parametrize("category", CATEGORIES)
