@@ -1,7 +1,9 @@
 """Atomic file output, shared by every subsystem: a file is either complete or absent, never half-written.
 
 The content goes to a temporary file in the destination's folder, which is flushed, synced and then renamed
-over the destination (``os.replace`` is atomic on POSIX and Windows for paths on one file system).
+over the destination (``os.replace`` is atomic on POSIX and Windows for paths on one file system). The file
+gets the permissions an ordinary ``open(path, "w")`` would give it (0666 less the process umask), not the
+owner-only 0600 of the temporary file.
 """
 
 from __future__ import annotations
@@ -14,6 +16,16 @@ from pathlib import Path
 from typing import IO
 
 __all__ = ["atomic_path", "atomic_write", "write_bytes", "write_text"]
+
+
+def _ordinary_file_mode() -> int:
+    """Return 0o666 less the process umask: the mode ``open(path, "w")`` gives a new file."""
+    umask = os.umask(0)  # reading the umask means setting it; done once, at import
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+_FILE_MODE = _ordinary_file_mode()
 
 
 @contextmanager
@@ -32,6 +44,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
+        os.chmod(tmp, _FILE_MODE)
         os.replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)

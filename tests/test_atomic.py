@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import stat
+
 import pytest
 
 from pedcert.atomic import atomic_path, atomic_write, write_text
@@ -35,3 +38,11 @@ def test_atomic_path_keeps_the_suffix_for_writers_that_need_it(tmp_path):
 def test_rejects_append_mode(tmp_path):
     with pytest.raises(ValueError, match="mode"), atomic_write(tmp_path / "x", "a"):
         pass
+
+
+def test_output_has_the_permissions_of_an_ordinary_write(tmp_path):
+    ordinary = tmp_path / "ordinary.txt"
+    ordinary.write_text("x")
+    atomic = write_text(tmp_path / "atomic.txt", "x")
+    mode = stat.S_IMODE(os.stat(atomic).st_mode)
+    assert mode == stat.S_IMODE(os.stat(ordinary).st_mode), f"{mode=:o}"
