@@ -23,6 +23,21 @@ __all__ = ["demo", "register"]
 SYNTHETIC_NOTE = "SYNTHETIC demo fleet (made-up vehicles, pedcert.corridors/data/make_demo_fleet.py)"
 
 
+def _synthetic(paths: list[str]) -> bool:
+    """Return True when an input file's leading comments label its data SYNTHETIC (as the demo fleet's do)."""
+    for path in paths:
+        try:
+            with open(path, encoding="utf-8") as stream:
+                for line in stream:
+                    if not line.startswith("#"):
+                        break
+                    if "SYNTHETIC" in line:
+                        return True
+        except OSError:
+            continue  # the reader reports unreadable files with its own message
+    return False
+
+
 def _corridor_table(corridors: dict[str, Corridor]) -> str:
     lines = [
         f"{'load case':12}{'vehicles':>9}{'loading pts':>12}{'unloading pts':>14}{'max defl mm':>12}"
@@ -48,13 +63,15 @@ def _step(args: argparse.Namespace) -> float:
 def _build(args: argparse.Namespace) -> int:
     curves = read_curves(args.curves)
     corridors = build_corridors(curves, _step(args), args.min_count)
-    write_corridors_csv(args.output, corridors)
+    synthetic = _synthetic(args.curves)
+    write_corridors_csv(args.output, corridors, note=SYNTHETIC_NOTE if synthetic else "")
     print(_corridor_table(corridors))
     print(f"wrote {args.output}")
     if args.plot:
         from pedcert.corridors.plots import plot_corridors, save_figure
 
-        save_figure(plot_corridors(corridors, curves), args.plot)
+        title = f"Corridors of the {SYNTHETIC_NOTE}" if synthetic else ""
+        save_figure(plot_corridors(corridors, curves, title=title), args.plot)
         print(f"wrote {args.plot}")
     return 0
 
@@ -81,7 +98,10 @@ def _fit(args: argparse.Namespace) -> int:
         from pedcert.corridors.plots import plot_corridors, save_figure
 
         chosen = {c.load_case: corridors[c.load_case] for c in result.load_cases}
-        save_figure(plot_corridors(chosen, curves, result, title=f"GV {args.region} fit"), args.plot)
+        title = f"GV {args.region} fit"
+        if _synthetic(args.curves or [args.corridors]):
+            title += f" to the {SYNTHETIC_NOTE}"
+        save_figure(plot_corridors(chosen, curves, result, title=title), args.plot)
         print(f"wrote {args.plot}")
     if args.dyna:
         from pedcert.corridors.dyna import write_deck

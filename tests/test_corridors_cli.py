@@ -107,3 +107,14 @@ def test_demo_step_writes_outputs_and_context(tmp_path):
     for name in ("corridors.csv", "corridors_fit.png", "gv_foam.k", "fit_bumper.json"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert "SYNTHETIC" in (tmp_path / "corridors.csv").read_text().splitlines()[1]
+
+
+def test_the_synthetic_label_travels_from_the_fleet_to_corridors_and_plot_titles(tmp_path, capsys):
+    corridors = tmp_path / "corridors.csv"
+    assert cli.main(["corridors", "build", FLEET, "-o", str(corridors)]) == 0
+    header = [line for line in corridors.read_text().splitlines() if line.startswith("#")]
+    assert any("SYNTHETIC" in line for line in header), header
+    assert corridors_cli._synthetic([str(corridors)])
+    own = tmp_path / "own.csv"
+    own.write_text("# my fleet\nvehicle,load_case,deflection_mm,force_kN\n")
+    assert not corridors_cli._synthetic([str(own)])
