@@ -100,14 +100,37 @@ def test_python_dash_m_and_console_script_agree():
     assert bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
 
 
-def test_demo_reports_every_step(tmp_path, capsys, monkeypatch):
-    # Every step of the plan is either run or reported as not built yet; none is silently skipped.
-    ran = []
-    for step in cli.DEMO_PLAN:
-        monkeypatch.setattr(type(step), "load", lambda self: None)
+def test_demo_reports_steps_not_built_yet(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cli.DemoStep, "load", lambda self: None)
     assert cli.main(["demo", "-o", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
     for step in cli.DEMO_PLAN:
-        assert f"[{step.name}] not built yet" in out
-    assert not ran
+        assert f"[{step.name}] not built yet" in out, f"{step.name=}"
+    assert f"0 of {len(cli.DEMO_PLAN)} steps ran" in out
     assert (tmp_path / "out").is_dir()
+
+
+def test_demo_runs_the_steps_in_order_with_a_shared_context(tmp_path, capsys, monkeypatch):
+    calls = []
+
+    def fake_load(step):
+        def run(out_dir, context):
+            calls.append((step.name, out_dir, sorted(context)))
+            context[step.name] = True
+            return f"{step.name} done"
+
+        return run
+
+    monkeypatch.setattr(cli.DemoStep, "load", fake_load)
+    assert cli.main(["demo", "-o", str(tmp_path)]) == 0
+    names = [step.name for step in cli.DEMO_PLAN]
+    assert [name for name, _, _ in calls] == names
+    assert all(out_dir == tmp_path for _, out_dir, _ in calls)
+    assert [seen for _, _, seen in calls] == [sorted(names[:i]) for i in range(len(names))]
+    out = capsys.readouterr().out
+    assert f"{len(names)} of {len(names)} steps ran" in out and "not built yet" not in out
+
+
+def test_every_demo_step_is_built():
+    missing = [step.name for step in cli.DEMO_PLAN if step.load() is None]
+    assert not missing, f"demo steps without an implementation: {missing}"
