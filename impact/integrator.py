@@ -336,6 +336,12 @@ def integrate(
     head_probes = np.array([name == "head" for name in probes.primitive])
     sensor_ids = [system.sensor_frames[s] for s in system.sensor_frames]
     sensor_names = tuple(system.sensor_frames)
+    # Frames placed every step: the probes' (first, in probe order) and the sensors'. One
+    # updateFramePlacement per frame is cheaper than updateFramePlacements plus indexing data.oMf.
+    placed_frames = list(dict.fromkeys([*probes.frame_ids, *sensor_ids]))
+    n_probe_frames = len(probes.frame_ids)
+    sensor_slot = np.array([placed_frames.index(f) for f in sensor_ids], dtype=int)
+    frame_placement = pin.updateFramePlacement
     height_bound = _HeightBound(vehicle.profile.polyline, float(np.max(radius)) + 0.05)
     first_knot = vehicle.profile.knots[0]
     profile_length = vehicle.profile.length
@@ -368,7 +374,7 @@ def integrate(
         for k in range(n_steps):
             t = k * dt
             pin.computeJointJacobians(model, data, q)
-            pin.updateFramePlacements(model, data)
+            placements = np.array([frame_placement(model, data, f).homogeneous for f in placed_frames])
             mass = pin.crba(model, data, q)  # pin >= 3: the full symmetric matrix
             bias = pin.nonLinearEffects(model, data, q, v)
             kinetic = 0.5 * float(v @ mass @ v)
@@ -385,8 +391,7 @@ def integrate(
             rec_v[k] = v
             rec_xv[k] = q[iq_vehicle]
             rec_vv[k] = v[iv_vehicle]
-            for s, fid in enumerate(sensor_ids):
-                rec_sensors[k, s] = data.oMf[fid].translation
+            rec_sensors[k] = placements[sensor_slot, :3, 3]
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 bad = int(np.flatnonzero(~np.isfinite(v))[0]) if not np.all(np.isfinite(v)) else -1
                 raise SimulationUnstableError(
@@ -420,9 +425,8 @@ def integrate(
             head_touch = None
             contacts = None
             if settings.contacts:
-                frames = [data.oMf[f] for f in probes.frame_ids]
-                rot = np.array([f.rotation for f in frames])
-                pos = np.array([f.translation for f in frames])
+                rot = placements[:n_probe_frames, :3, :3]
+                pos = placements[:n_probe_frames, :3, 3]
                 points = probes.world_positions(rot, pos)
                 parts = []
                 # Ground: normal +z, tangents x and y.
