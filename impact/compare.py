@@ -15,7 +15,9 @@ metrics``) of the sensor trajectories and of the total contact force. :func:`plo
 
 :func:`hct_from_time_histories` applies the procedure's HCT definition to any time histories: C is the first
 increase of the bumper contact force; H the first increase of the resultant head acceleration that leads to
-its maximum (head impact), or, where that is not clear, the first non-zero head-vehicle contact force.
+its maximum (head impact), or, where that is not clear, the first non-zero head-vehicle contact force. It is
+the one implementation of :mod:`pedcert.impact.hct`, which ``simulate`` uses too (re-exported here with
+:class:`HctEstimate`).
 
 CSV schema of an imported response (one file per case; UTF-8; ``#`` lines before the header are metadata
 ``# key: value``, for example ``# model: THUMS v4.1`` and ``# code: LS-DYNA R13``)::
@@ -43,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from pedcert.impact.errors import ImpactInputError
+from pedcert.impact.hct import HctEstimate, TimeHistoryError, check_signal, hct_from_time_histories
 
 __all__ = [
     "ISO_SAMPLE_TIME",
@@ -77,230 +79,10 @@ ISO_SAMPLE_TIME = 1e-4
 G0 = 9.80665  # standard gravity [m/s^2]
 
 
-class ComparisonInputError(ImpactInputError):
-    """An input of a comparison is invalid (imported file, mismatching signals); the message says the fix."""
-
-
-# ----------------------------------------------------------------------------------------------------------
-# HCT from time histories
-# ----------------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class HctEstimate:
-    """Head contact time by the procedure's definition (section 5), all times [s].
-
-    Attributes
-    ----------
-    c_time : float | None
-        C: first increase of the bumper contact force (the first sample of its rise from zero); None when
-        the bumper never touched (a run read back from a folder).
-    h_time : float | None
-        H as used for ``hct`` (None when the head never hits).
-    hct : float | None
-        HCT = H - C [s], None when there is no head impact.
-    h_source : str | None
-        ``"head_acceleration"`` or ``"head_contact_force"``: which definition gave ``h_time``.
-    h_from_acceleration : float | None
-        H from the resultant head acceleration (first increase leading to its maximum).
-    h_from_contact_force : float | None
-        H from the head-vehicle contact force (first non-zero value).
-    note : str
-        Why the contact-force definition was used, when it was.
-    """
-
-    c_time: float | None
-    h_time: float | None
-    hct: float | None
-    h_source: str | None
-    h_from_acceleration: float | None
-    h_from_contact_force: float | None
-    note: str = ""
-
-    @property
-    def hct_ms(self) -> float | None:
-        """HCT [ms] (None without head impact)."""
-        return None if self.hct is None else 1e3 * self.hct
-
-
-def _as_signal(name: str, values: Any, n: int) -> np.ndarray:
-    array = np.asarray(values, dtype=float)
-    if array.shape != (n,):
-        raise ComparisonInputError(
-            f"{name} has shape {array.shape}, expected ({n},) like the time vector: pass one value per sample"
-        )
-    if not np.all(np.isfinite(array)):
-        bad = int(np.flatnonzero(~np.isfinite(array))[0])
-        raise ComparisonInputError(f"{name} is not finite at sample {bad}: remove or repair that sample")
-    return array
-
-
-def _onset_from_zero(signal: np.ndarray, floor: float) -> int | None:
-    """Index of the first sample of the first rise of ``|signal|`` above ``floor`` (None: never).
-
-    From the first sample above ``floor``, walk back to the foot of the rise (so a floor set against noise
-    does not delay the onset); the rise's first sample is the one after the foot.
-    """
-    magnitude = np.abs(signal)
-    above = np.flatnonzero(magnitude > floor)
-    if above.size == 0:
-        return None
-    i = int(above[0])
-    while i > 0 and magnitude[i - 1] < magnitude[i]:
-        i -= 1
-    return i if (i == 0 and magnitude[0] > floor) else i + 1
-
-
-def _onset_of_rise_to_peak(
-    signal: np.ndarray, start: int, level: float, slope_fraction: float
-) -> tuple[int, int]:
-    """Return (onset, peak): the peak after ``start`` and the first increase that leads to it.
-
-    From the last sample at ``level`` of the rise, walk back while the signal still rises by more than
-    ``slope_fraction`` of the steepest per-sample increase before the peak, so a slow drift of the baseline
-    (the head swinging during the wrap) is not taken for the impact.
-    """
-    peak = start + int(np.argmax(signal[start:]))
-    base = float(np.min(signal[start : peak + 1]))
-    threshold = base + level * (float(signal[peak]) - base)
-    below = np.flatnonzero(signal[start : peak + 1] <= threshold)
-    i = start + int(below[-1]) if below.size else start
-    steepest = float(np.max(np.diff(signal[start : peak + 1]), initial=0.0))
-    while i > start and signal[i] - signal[i - 1] > slope_fraction * steepest:
-        i -= 1
-    return i, peak
-
-
-def hct_from_time_histories(
-    time: Any,
-    bumper_force: Any,
-    head_acceleration: Any | None = None,
-    head_contact_force: Any | None = None,
-    *,
-    force_floor: float | None = None,
-    rise_level: float = 0.1,
-    slope_fraction: float = 0.01,
-    h_definition: str = "auto",
-) -> HctEstimate:
-    """Apply the procedure's HCT definition (section 5) to sampled time histories.
-
-    Parameters
-    ----------
-    time : array (n,)
-        Sample times [s], strictly increasing.
-    bumper_force : array (n,)
-        Bumper contact force [N] (magnitude or normal component). C is the first sample of its first rise
-        above ``force_floor`` (walked back to the foot of that rise, so the floor does not delay it).
-    head_acceleration : array (n,) or (n, 3), optional
-        Resultant head acceleration [m/s^2] (or its components). H is the start of the rise that leads to its
-        maximum after C (its foot, the last sample before it, as :mod:`pedcert.impact.hct` reports it): from
-        the last sample at or below ``rise_level`` of the way from the pre-peak minimum to the peak, walk back
-        while the signal still rises steeply (see ``slope_fraction``).
-    head_contact_force : array (n,), optional
-        Head-vehicle contact force [N]; H is its first non-zero sample (the first above ``force_floor``).
-    force_floor : float, optional
-        What counts as non-zero [N]; default 1e-3 of the signal's peak (numerical noise of FE contact output).
-    rise_level : float
-        Fraction of the rise used to find the rise before walking back to its foot (robust to ripple).
-    slope_fraction : float
-        The foot of the rise is where the signal rises by less than this fraction of its steepest per-sample
-        increase (a slow baseline drift is not part of the head impact).
-    h_definition : str
-        ``"auto"`` (the procedure: acceleration unless not clear), ``"head_acceleration"`` or
-        ``"head_contact_force"`` (force one definition, e.g. to match another code's post-processing).
-
-    Returns
-    -------
-    HctEstimate
-        C, H by both definitions and the one used, HCT. The acceleration definition is used unless it is not
-        clear: no acceleration given, or its maximum falls where the head-vehicle contact force is zero (the
-        peak is not the head impact); then the contact-force definition is used.
-
-    Raises
-    ------
-    ComparisonInputError
-        Mismatching shapes, non-finite samples, non-increasing time, a bumper force that never rises, or
-        neither head signal given.
-    """
-    t = np.asarray(time, dtype=float)
-    if t.ndim != 1 or t.size < 3:
-        raise ComparisonInputError(f"time must be a 1-D array of at least 3 samples, got shape {t.shape}")
-    if not np.all(np.diff(t) > 0):
-        bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-        raise ComparisonInputError(
-            f"time is not strictly increasing at sample {bad} ({t[bad - 1]} then {t[bad]} s): "
-            "sort the samples"
-        )
-    if h_definition not in ("auto", "head_acceleration", "head_contact_force"):
-        raise ComparisonInputError(
-            f"h_definition {h_definition!r} is not one of 'auto', 'head_acceleration', 'head_contact_force'"
-        )
-    n = t.size
-    bumper = _as_signal("bumper_force", bumper_force, n)
-    if head_acceleration is None and head_contact_force is None:
-        raise ComparisonInputError(
-            "HCT needs the head acceleration or the head-vehicle contact force: pass head_acceleration= "
-            "and/or head_contact_force="
-        )
-
-    def floor_of(signal: np.ndarray) -> float:
-        return float(force_floor) if force_floor is not None else 1e-3 * float(np.max(np.abs(signal)))
-
-    c_index = _onset_from_zero(bumper, floor_of(bumper))
-    if c_index is None:
-        raise ComparisonInputError(
-            "the bumper contact force never rises above zero, so C (first bumper contact) is undefined: "
-            "check that the bumper force column is the right one"
-        )
-    c_time = float(t[c_index])
-
-    h_force: float | None = None
-    head_force = None
-    if head_contact_force is not None:
-        head_force = np.abs(_as_signal("head_contact_force", head_contact_force, n))
-        if np.max(head_force) > 0:
-            i = _onset_from_zero(head_force[c_index:], floor_of(head_force))
-            h_force = None if i is None else float(t[c_index + i])
-
-    h_acc: float | None = None
-    note = ""
-    if head_acceleration is not None:
-        acc = np.asarray(head_acceleration, dtype=float)
-        if acc.ndim == 2 and acc.shape[1] == 3 and acc.shape[0] == n:
-            acc = np.linalg.norm(acc, axis=1)
-        acc = _as_signal("head_acceleration", acc, n)
-        onset, peak = _onset_of_rise_to_peak(acc, c_index, rise_level, slope_fraction)
-        if head_force is not None and head_force[peak] <= floor_of(head_force):
-            note = (
-                f"the head acceleration peaks at {1e3 * t[peak]:.1f} ms while the head-vehicle contact force "
-                "is zero, so its maximum is not the head impact: H from the head contact force"
-            )
-        elif acc[peak] > acc[onset]:
-            h_acc = float(t[onset])
-        else:
-            note = "the head acceleration has no rise to a maximum after C: H from the head contact force"
-    elif head_force is not None:
-        note = "no head acceleration given: H from the head contact force"
-
-    h_time: float | None
-    source: str | None
-    if h_definition == "head_contact_force":
-        h_time, source = h_force, "head_contact_force" if h_force is not None else None
-        note = "H from the head contact force as requested"
-    elif h_definition == "head_acceleration":
-        h_time, source = h_acc, "head_acceleration" if h_acc is not None else None
-        note = note if h_acc is None else ""
-    elif h_acc is not None:
-        h_time, source = h_acc, "head_acceleration"
-    elif h_force is not None:
-        h_time, source = h_force, "head_contact_force"
-    else:
-        h_time, source = None, None
-    if h_time is None:
-        note = f"no head impact in the signals (the head signals never rise after C). {note}".strip()
-    hct = None if h_time is None else h_time - c_time
-    return HctEstimate(c_time, h_time, hct, source, h_acc, h_force, note)
-
+#: The error of invalid comparison inputs (imported files, mismatching signals):
+#: :class:`pedcert.impact.hct.TimeHistoryError` (an :class:`~pedcert.impact.errors.ImpactInputError`), under
+#: the name this module has always used, so that the HCT definition raises it too.
+ComparisonInputError = TimeHistoryError
 
 # ----------------------------------------------------------------------------------------------------------
 # Responses and their import
@@ -357,15 +139,15 @@ class ModelResponse:
                 )
             trajectories[sensor] = positions
         forces = {
-            key: _as_signal(f"{self.name}: force {key}", value, n) for key, value in self.forces.items()
+            key: check_signal(f"{self.name}: force {key}", value, n) for key, value in self.forces.items()
         }
         regions = [f for key, f in forces.items() if key != "ground"]
         if "total" not in forces and regions:
             forces["total"] = np.sum(regions, axis=0)
         head_force = self.head_contact_force
         head_acc = self.head_acceleration
-        head_force = None if head_force is None else _as_signal("head contact force", head_force, n)
-        head_acc = None if head_acc is None else _as_signal("head acceleration", head_acc, n)
+        head_force = None if head_force is None else check_signal("head contact force", head_force, n)
+        head_acc = None if head_acc is None else check_signal("head acceleration", head_acc, n)
         for array in (time, *trajectories.values(), *forces.values(), head_force, head_acc):
             if array is not None:
                 array.setflags(write=False)
@@ -786,8 +568,8 @@ def iso18571_rating(time: Any, reference: Any, comparison: Any, signal: str = "s
     from objective_rating_metrics.rating import ISO18571
 
     t = np.asarray(time, dtype=float)
-    ref = _as_signal(f"reference {signal}", reference, t.size)
-    cmp = _as_signal(f"comparison {signal}", comparison, t.size)
+    ref = check_signal(f"reference {signal}", reference, t.size)
+    cmp = check_signal(f"comparison {signal}", comparison, t.size)
     if t.size < 10 or not np.allclose(np.diff(t), ISO_SAMPLE_TIME, rtol=1e-6, atol=1e-9):
         raise ComparisonInputError(
             f"ISO/TS 18571 needs at least 10 samples 0.1 ms apart (10 kHz); {signal} has {t.size} samples "

@@ -119,9 +119,11 @@ class ImpactResult:
     h_time : float | None
         H: first non-zero head-vehicle contact force [s].
     h_time_acceleration : float | None
-        H from the resultant head acceleration [s].
+        H from the resultant head acceleration [s]; None where that is not clear (no rise to a head-impact
+        maximum, or one that starts well after the head touched: :mod:`pedcert.impact.hct`).
     hct : float | None
-        Head contact time H - C [s]; None when the head never hits.
+        Head contact time H - C [s] (H from the contact force, :mod:`pedcert.impact.hct` says why); None when
+        the head never hits.
     head_impact_point : tuple[float, float] | None
         Head contact point (x, z) on the vehicle at H, global frame at t = 0 [m].
     head_wad : float | None

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from pedcert.impact.errors import ImpactInputError
-from pedcert.impact.hct import head_contact_times
+from pedcert.impact.hct import FORCE_THRESHOLD, hct_from_time_histories
 from pedcert.impact.integrator import ENERGY_TERMS, IntegratorSettings, RawRun, integrate
 from pedcert.impact.joint_resistance import JointResistance
 from pedcert.impact.placement import place_pedestrian
@@ -232,16 +232,20 @@ def _postprocess(
     head_force = res(head_raw)
     head_acc = res(acc_raw)
     has_bumper = "bumper" in vehicle.region_names
-    # Event times on the integrator's own grid (interpolation would smear them by up to one step).
-    times = head_contact_times(
+    # Event times on the integrator's own grid (interpolation would smear them by up to one step); H from the
+    # head contact force (pedcert.impact.hct says why), H from the acceleration reported beside it.
+    times = hct_from_time_histories(
         raw.time,
         region_raw[:, vehicle.region_names.index("bumper")] if has_bumper else total_raw,
-        head_raw,
         acc_raw,
+        head_raw,
+        force_floor=FORCE_THRESHOLD,
+        h_definition="head_contact_force",
+        require_contact=False,
     )
     warn: list[str] = []
     point = wad = impact_speed = normal_speed = None
-    if times.h_force is None:
+    if times.h_from_contact_force is None:
         message = (
             f"the head did not touch the vehicle within {t_last * 1e3:.1f} ms "
             f"({vehicle.category}, {speed * 3.6:.1f} km/h): no HCT; run longer (t_end) to find it"
@@ -249,7 +253,7 @@ def _postprocess(
         warn.append(message)
         warnings.warn(message, HeadImpactWarning, stacklevel=3)
     else:
-        k = int(np.searchsorted(raw.time, times.h_force - 1e-12))
+        k = int(np.searchsorted(raw.time, times.h_from_contact_force - 1e-12))
         rows = np.flatnonzero(np.isfinite(raw.head_contact[: k + 1, 0]))
         if len(rows):
             x_rel, z, vx, vz = raw.head_contact[rows[-1]]
@@ -286,9 +290,9 @@ def _postprocess(
         energy=res(raw.energy),
         energy_terms=ENERGY_TERMS,
         outline=outline,
-        c_time=times.c,
-        h_time=times.h_force,
-        h_time_acceleration=times.h_acceleration,
+        c_time=times.c_time,
+        h_time=times.h_from_contact_force,
+        h_time_acceleration=times.h_from_acceleration,
         hct=times.hct,
         head_impact_point=point,
         head_wad=wad,

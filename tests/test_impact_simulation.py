@@ -13,6 +13,7 @@ from pedcert.errors import InputError
 from pedcert.impact import (
     CALIBRATION,
     DEFAULT_DT,
+    OUTPUT_DT,
     SENSORS,
     GenericVehicle,
     HeadImpactWarning,
@@ -65,10 +66,39 @@ def test_calibration_is_documented():
         assert {"value", "unit", "what", "how"} <= set(entry), name
 
 
-def test_halving_dt_changes_hct_by_less_than_half_a_millisecond(posture, fc, hct_runs):
-    fine = simulate(fc, posture, 40 / 3.6, dt=DEFAULT_DT / 2, stop_after_head_impact=0.001)
+@pytest.fixture(scope="module")
+def fine_run(posture, fc):
+    """FC 40 km/h at half the default step, stopped 1 ms after head impact."""
+    return simulate(fc, posture, 40 / 3.6, dt=DEFAULT_DT / 2, stop_after_head_impact=0.001)
+
+
+def test_halving_dt_changes_hct_by_less_than_half_a_millisecond(fine_run, hct_runs):
+    fine = fine_run
     coarse = hct_runs[40]
     assert abs(fine.hct - coarse.hct) < 0.5e-3, f"HCT {coarse.hct * 1e3:.2f} ms vs {fine.hct * 1e3:.2f} ms"
+
+
+def test_run_hct_is_the_procedure_definition_applied_to_its_own_signals(fine_run):
+    # At dt = 0.1 ms the output grid is the integrator's, so the definition of pedcert.impact.hct (the one
+    # the comparison applies to imported time histories) must give exactly the run's event times.
+    from pedcert.impact.hct import FORCE_THRESHOLD, hct_from_time_histories
+
+    r = fine_run
+    assert r.dt == pytest.approx(OUTPUT_DT)
+    args = (r.time, r.force("bumper"), r.head_acceleration, r.head_force)
+    estimate = hct_from_time_histories(*args, force_floor=FORCE_THRESHOLD, h_definition="head_contact_force")
+    assert estimate.c_time == pytest.approx(r.c_time, abs=1e-12)
+    assert estimate.h_from_contact_force == pytest.approx(r.h_time, abs=1e-12)
+    assert estimate.h_from_acceleration == pytest.approx(r.h_time_acceleration, abs=1e-12)
+    assert estimate.hct == pytest.approx(r.hct, abs=1e-12)
+    # Imported as an FE result (procedure order, acceleration first): within one step of the run's HCT.
+    assert hct_from_time_histories(*args).hct == pytest.approx(r.hct, abs=r.dt + 1e-12)
+
+
+def test_run_stopped_before_contact_has_no_event_times(posture, fc):
+    with pytest.warns(HeadImpactWarning):
+        result = simulate(fc, posture, 40 / 3.6, t_end=1e-4)
+    assert (result.c_time, result.h_time, result.h_time_acceleration, result.hct) == (None,) * 4
 
 
 def test_energy_balance_error_below_2_percent(full_run):
