@@ -935,16 +935,16 @@ def read_response_isomme(path: str | Path, name: str | None = None) -> ModelResp
 
     time = None
     trajectories = {}
-    for sensor, code in isomme._SENSOR_CODES.items():
-        axes = [f"{code}{axis}0" for axis in "XYZ"]
+    for sensor in isomme.SENSOR_CODES:
+        axes = [isomme.sensor_channel(sensor, axis) for axis in "XYZ"]
         if axes[0] in channels and axes[2] in channels:
             time, x = si(axes[0])
             _, z = si(axes[2])
             y = si(axes[1])[1] if axes[1] in channels else np.full(x.shape, np.nan)
             trajectories[sensor] = np.column_stack([x, y, z])
     forces = {}
-    for region, code in isomme._REGION_CODES.items():
-        key = f"10VEHC{code}0000FOR0"
+    for region in isomme.REGION_CODES:
+        key = isomme.region_channel(region)
         if key in channels:
             time, forces[region] = si(key)
     if time is None:
@@ -952,8 +952,10 @@ def read_response_isomme(path: str | Path, name: str | None = None) -> ModelResp
             f"{path}: no sensor position or region force channels of the pedcert mapping "
             "(see pedcert.impact.isomme) found"
         )
-    head_force = si("D0HEADCG00VHFOR0")[1] if "D0HEADCG00VHFOR0" in channels else None
-    head_acc = si("D0HEADCG00VHACR0")[1] if "D0HEADCG00VHACR0" in channels else None
+    head_force = si(isomme.HEAD_FORCE_CHANNEL)[1] if isomme.HEAD_FORCE_CHANNEL in channels else None
+    head_acc = None
+    if isomme.HEAD_ACCELERATION_CHANNEL in channels:
+        head_acc = si(isomme.HEAD_ACCELERATION_CHANNEL)[1]
     return ModelResponse(
         name or folder.name, time, trajectories, forces, head_force, head_acc, metadata={"source": str(path)}
     )

@@ -20,6 +20,12 @@ Channels (16-character ISO codes; test object ``D`` = the pedestrian, ``1`` = th
                            05 bonnet, 06 windscreen, 07 roof; SU = the total
 ``10VEHCCG0000VEX0``        vehicle speed [m/s];  ``10VEHCCG0000DSX0`` vehicle displacement [m]
 =========================  ==================================================================
+
+The mapping is public, so that readers of such data sets
+(:func:`pedcert.impact.compare.read_response_isomme`) and users' own scripts name the same channels:
+:data:`SENSOR_CODES` and :func:`sensor_channel` (sensor positions), :data:`REGION_CODES` and
+:func:`region_channel` (region forces), :data:`HEAD_ACCELERATION_CHANNELS`, :data:`HEAD_ACCELERATION_CHANNEL`
+and :data:`HEAD_FORCE_CHANNEL`.
 """
 
 from __future__ import annotations
@@ -27,14 +33,29 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from pedcert.impact.errors import ImpactInputError
 
-__all__ = ["INSTALL_LINE", "IsoMmeMissingError", "channel_codes", "read_isomme", "write_isomme"]
+__all__ = [
+    "HEAD_ACCELERATION_CHANNEL",
+    "HEAD_ACCELERATION_CHANNELS",
+    "HEAD_FORCE_CHANNEL",
+    "INSTALL_LINE",
+    "REGION_CODES",
+    "SENSOR_CODES",
+    "IsoMmeMissingError",
+    "channel_codes",
+    "read_isomme",
+    "region_channel",
+    "sensor_channel",
+    "write_isomme",
+]
 
 #: How to install pyisomme beside numpy 2 (its own metadata pins numpy ~= 1.26).
 INSTALL_LINE = (
@@ -42,27 +63,81 @@ INSTALL_LINE = (
     "pip install --no-deps pyisomme==1.1.0"
 )
 
-_SENSOR_CODES = {
-    "HC": "D0HEADCG00VHDS",
-    "C1": "D0CESP0100VHDS",
-    "C7": "D0CESP0700VHDS",
-    "T12": "D0THSP1200VHDS",
-    "AC": "D0ACTB0000VHDS",
-    "KR": "D0KNEERI00VHDS",
-    "KL": "D0KNEELE00VHDS",
-    "MR": "D0ANKLRI00VHDS",
-    "ML": "D0ANKLLE00VHDS",
-}
-_REGION_CODES = {
-    "spoiler": "01",
-    "bumper": "02",
-    "grill": "03",
-    "bonnet_leading_edge": "04",
-    "bonnet": "05",
-    "windscreen": "06",
-    "roof": "07",
-    "total": "SU",
-}
+#: Sensor name -> the first 14 characters of its position channels (test object D, fine location 3 VH,
+#: dimension DS); the full code appends the direction X, Y or Z and the filter class 0
+#: (:func:`sensor_channel`).
+SENSOR_CODES: Mapping[str, str] = MappingProxyType(
+    {
+        "HC": "D0HEADCG00VHDS",
+        "C1": "D0CESP0100VHDS",
+        "C7": "D0CESP0700VHDS",
+        "T12": "D0THSP1200VHDS",
+        "AC": "D0ACTB0000VHDS",
+        "KR": "D0KNEERI00VHDS",
+        "KL": "D0KNEELE00VHDS",
+        "MR": "D0ANKLRI00VHDS",
+        "ML": "D0ANKLLE00VHDS",
+    }
+)
+#: Vehicle region (and ``"total"``) -> the number NN of its contact-force channel ``10VEHC<NN>0000FOR0``,
+#: numbered along the profile from the ground (:func:`region_channel`).
+REGION_CODES: Mapping[str, str] = MappingProxyType(
+    {
+        "spoiler": "01",
+        "bumper": "02",
+        "grill": "03",
+        "bonnet_leading_edge": "04",
+        "bonnet": "05",
+        "windscreen": "06",
+        "roof": "07",
+        "total": "SU",
+    }
+)
+#: Head (HC) acceleration components x, y, z [m/s^2], global frame.
+HEAD_ACCELERATION_CHANNELS = ("D0HEADCG00VHACX0", "D0HEADCG00VHACY0", "D0HEADCG00VHACZ0")
+#: Resultant head (HC) acceleration [m/s^2].
+HEAD_ACCELERATION_CHANNEL = "D0HEADCG00VHACR0"
+#: Resultant head-vehicle contact force [N].
+HEAD_FORCE_CHANNEL = "D0HEADCG00VHFOR0"
+
+
+def sensor_channel(sensor: str, axis: str) -> str:
+    """ISO code of the position channel of ``sensor`` (a key of :data:`SENSOR_CODES`) along ``axis``.
+
+    Parameters
+    ----------
+    sensor : str
+        Sensor name, e.g. ``"HC"``.
+    axis : str
+        ``"X"``, ``"Y"`` or ``"Z"`` (either case).
+
+    Raises
+    ------
+    ImpactInputError
+        An unknown sensor or axis, with the known ones.
+    """
+    if sensor not in SENSOR_CODES:
+        raise ImpactInputError(
+            f"sensor {sensor!r} has no ISO-MME channel; mapped sensors: {', '.join(SENSOR_CODES)}"
+        )
+    if axis.upper() not in ("X", "Y", "Z"):
+        raise ImpactInputError(f"axis {axis!r} must be X, Y or Z")
+    return f"{SENSOR_CODES[sensor]}{axis.upper()}0"
+
+
+def region_channel(region: str) -> str:
+    """ISO code of the contact-force channel of a vehicle region (a key of :data:`REGION_CODES`).
+
+    Raises
+    ------
+    ImpactInputError
+        An unknown region, with the known ones.
+    """
+    if region not in REGION_CODES:
+        raise ImpactInputError(
+            f"region {region!r} has no ISO-MME channel; mapped regions: {', '.join(REGION_CODES)}"
+        )
+    return f"10VEHC{REGION_CODES[region]}0000FOR0"
 
 
 class IsoMmeMissingError(ImpactInputError):
@@ -83,22 +158,22 @@ def _pyisomme() -> Any:
 def channel_codes(result: Any) -> dict[str, tuple[np.ndarray, str]]:
     """Return the run's channels: ISO code -> (values, unit) on ``result.time`` (SI)."""
     channels: dict[str, tuple[np.ndarray, str]] = {}
-    for name, code in _SENSOR_CODES.items():
+    for name in SENSOR_CODES:
         if name in result.sensors:
             track = result.sensor(name)
             for a, axis in enumerate("XYZ"):
-                channels[f"{code}{axis}0"] = (track[:, a], "m")
+                channels[sensor_channel(name, axis)] = (track[:, a], "m")
     acc = np.asarray(result.head_acceleration_components)
-    for a, axis in enumerate("XYZ"):
-        channels[f"D0HEADCG00VHAC{axis}0"] = (acc[:, a], "m/s^2")
-    channels["D0HEADCG00VHACR0"] = (np.asarray(result.head_acceleration), "m/s^2")
-    channels["D0HEADCG00VHFOR0"] = (np.asarray(result.head_force), "N")
-    for region, code in _REGION_CODES.items():
+    for a, code in enumerate(HEAD_ACCELERATION_CHANNELS):
+        channels[code] = (acc[:, a], "m/s^2")
+    channels[HEAD_ACCELERATION_CHANNEL] = (np.asarray(result.head_acceleration), "m/s^2")
+    channels[HEAD_FORCE_CHANNEL] = (np.asarray(result.head_force), "N")
+    for region in REGION_CODES:
         values = result.total_force if region == "total" else None
         if region in result.regions:
             values = result.force(region)
         if values is not None:
-            channels[f"10VEHC{code}0000FOR0"] = (np.asarray(values), "N")
+            channels[region_channel(region)] = (np.asarray(values), "N")
     channels["10VEHCCG0000VEX0"] = (np.asarray(result.vehicle_speed), "m/s")
     channels["10VEHCCG0000DSX0"] = (np.asarray(result.vehicle_displacement), "m")
     return channels
@@ -117,7 +192,7 @@ def write_isomme(result: Any, folder: str | os.PathLike[str], test_number: str =
     folder = Path(folder)
     time = np.asarray(result.time, dtype=float)
     channels = []
-    names = {f"10VEHC{c}0000FOR0": f"contact force {r}" for r, c in _REGION_CODES.items()}
+    names = {region_channel(r): f"contact force {r}" for r in REGION_CODES}
     for code, (values, unit) in channel_codes(result).items():
         frame = pd.DataFrame({"value": np.asarray(values, dtype=float)}, index=time)
         info = [("Name of the channel", names.get(code, code)), ("Reference channel", "implicit")]

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from pedcert.errors import InputError
 from pedcert.impact.compare import (
     G0,
     SAE_J2868_CORRIDOR,
@@ -291,3 +292,47 @@ def test_alignment_on_first_contact_removes_a_clock_offset():
     assert max(d.max for d in offset.distances) > 0.01
     assert max(d.max for d in aligned.distances) < 1e-9
     assert aligned.hct_difference == pytest.approx(0.0, abs=1e-12)
+
+
+def test_isomme_channel_mapping_is_public_and_documented():
+    from pedcert.impact import isomme
+
+    assert isomme.sensor_channel("HC", "x") == "D0HEADCG00VHDSX0"
+    assert isomme.sensor_channel("KL", "Z") == "D0KNEELE00VHDSZ0"
+    assert isomme.region_channel("bumper") == "10VEHC020000FOR0"
+    assert isomme.region_channel("total") == "10VEHCSU0000FOR0"
+    assert all(len(isomme.sensor_channel(s, "Y")) == 16 for s in isomme.SENSOR_CODES)
+    assert all(len(isomme.region_channel(r)) == 16 for r in isomme.REGION_CODES)
+    with pytest.raises(TypeError):
+        isomme.SENSOR_CODES["XX"] = "D0XXXXXXXXVHDS"  # read-only
+    with pytest.raises(InputError, match="mapped sensors: HC, C1"):
+        isomme.sensor_channel("nose", "X")
+    with pytest.raises(InputError, match="X, Y or Z"):
+        isomme.sensor_channel("HC", "R")
+    with pytest.raises(InputError, match="mapped regions: spoiler"):
+        isomme.region_channel("door")
+    for name in ("SENSOR_CODES", "REGION_CODES", "sensor_channel", "region_channel", "HEAD_FORCE_CHANNEL"):
+        assert name in isomme.__all__ and name in isomme.__doc__
+
+
+def test_isomme_import_reads_the_channels_of_the_public_mapping(tmp_path, monkeypatch):
+    from pedcert.impact import compare, isomme
+
+    ref = response()
+    t = ref.time
+    channels = {}
+    for sensor, p in ref.trajectories.items():
+        for k, axis in enumerate("XYZ"):
+            channels[isomme.sensor_channel(sensor, axis)] = (t, 1e3 * p[:, k], "mm")
+    for region, f in ref.forces.items():
+        channels[isomme.region_channel(region)] = (t, 1e-3 * f, "kN")
+    channels[isomme.HEAD_FORCE_CHANNEL] = (t, ref.head_contact_force, "N")
+    channels[isomme.HEAD_ACCELERATION_CHANNEL] = (t, ref.head_acceleration / G0, "g")
+    monkeypatch.setattr(isomme, "read_isomme", lambda folder: channels)
+    back = compare.read_response_isomme(tmp_path / "FE_run")
+    for sensor in ref.trajectories:
+        np.testing.assert_allclose(back.trajectories[sensor], ref.trajectories[sensor], rtol=1e-12)
+    for region in ref.forces:
+        np.testing.assert_allclose(back.forces[region], ref.forces[region], rtol=1e-12)
+    np.testing.assert_allclose(back.head_acceleration, ref.head_acceleration, rtol=1e-12)
+    assert back.hct.hct == pytest.approx(ref.hct.hct)
