@@ -191,82 +191,154 @@ class _HeightBound:
         return np.where(inside, self.top[np.clip(i, 0, len(self.top) - 1)], -np.inf)
 
 
-def _rows(vector: np.ndarray, n: int) -> np.ndarray:
-    """``vector`` (3,) repeated n times, or an (n, 3) array as it is."""
-    return np.tile(vector, (n, 1)) if vector.ndim == 1 else vector
+_GROUND_DIRECTIONS = np.array([_EZ, _EX, _EY])  # normal, tangent 1, tangent 2 of a ground contact
 
 
 class _Contacts:
-    """The contacts of one step as arrays (one row per contact)."""
+    """The contacts of one step as arrays (one row per contact).
+
+    Order: ground, rigid vehicle regions, foam (friction only), compaction end stops. ``directions`` is
+    (C, 3, 3): normal, tangent 1, tangent 2 per contact; ``foam`` the slice (start, stop) of the foam
+    contacts, or None.
+    """
 
     __slots__ = (
         "bound",
+        "directions",
+        "foam",
         "kind",
         "mu",
-        "normal",
         "normal_force",
         "point",
         "probe",
         "region",
         "rigid",
-        "tangent1",
-        "tangent2",
         "target",
     )
 
-    @classmethod
-    def build(
-        cls, probe, point, normal, tangent1, tangent2, kind, region, rigid, target, mu, bound
-    ) -> _Contacts:
-        n = len(probe)
-        self = cls()
-        self.probe = probe
-        self.point = point
-        self.normal = _rows(normal, n)
-        self.tangent1 = _rows(tangent1, n)
-        self.tangent2 = _rows(tangent2, n)
-        self.kind = np.full(n, kind)
-        self.region = np.full(n, region) if np.ndim(region) == 0 else region
-        self.rigid = np.full(n, rigid)
-        self.target = target
-        self.mu = np.full(n, mu)
-        self.bound = np.full(n, bound) if np.ndim(bound) == 0 else bound
-        self.normal_force = None
-        return self
 
-    @classmethod
-    def concatenate(cls, parts: list[_Contacts]) -> _Contacts:
-        self = cls()
-        for name in cls.__slots__:
-            if name == "normal_force":
-                continue
-            setattr(self, name, np.concatenate([getattr(p, name) for p in parts]))
-        forces = [p.normal_force if p.normal_force is not None else np.zeros(len(p.probe)) for p in parts]
-        self.normal_force = np.concatenate(forces) if any(p.normal_force is not None for p in parts) else None
-        return self
+def _vehicle_contacts(
+    hit,
+    vi,
+    gap,
+    dist,
+    points,
+    radius,
+    segment_region,
+    region_is_foam,
+    region_params,
+    region_offset,
+    max_deflection,
+    deflection_region,
+    layer_force,
+    impactors,
+    margin,
+):
+    """Vehicle contacts of the probes ``vi`` (clearance ``gap``): rigid regions, loaded foam, end stops.
 
-    def jacobian(self, model, data, probes, origins, iv_vehicle: int) -> np.ndarray:
-        """Contact-frame Jacobian rows (n, t1, t2 per contact) of the relative velocity, shape (3C, nv)."""
-        frame_slot = probes.frame_index[self.probe]
-        used = np.unique(frame_slot)
-        stack = np.empty((len(probes.frame_ids), 6, model.nv))
-        for f in used:
-            stack[f] = pin.getFrameJacobian(
-                model, data, probes.frame_ids[f], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    Updates the foam's deflection memory (``max_deflection``, ``deflection_region``) in place. Returns
+    (probe, point, directions, kind, region, gap, normal_force) with the rows in contact order.
+    """
+    regions = segment_region[dist.segment[hit]]
+    n2 = dist.normal[hit]
+    nh = len(hit)
+    directions = np.zeros((nh, 3, 3))
+    directions[:, 0, 0] = n2[:, 0]
+    directions[:, 0, 2] = n2[:, 1]
+    directions[:, 1, 1] = 1.0
+    directions[:, 2, 0] = n2[:, 1]
+    directions[:, 2, 2] = -n2[:, 0]
+    cpt = points[vi] - radius[vi, None] * directions[:, 0]
+    foam_hit = region_is_foam[regions]
+    r_sel = np.flatnonzero(~foam_hit)
+    f_sel = np.flatnonzero(foam_hit)
+    loaded_sel = stop_sel = f_sel[:0]
+    fn_loaded = stop_gap = gap[:0]
+    if len(f_sel):
+        fi, fr, depth = vi[f_sel], regions[f_sel], -gap[f_sel]
+        changed = deflection_region[fi] != fr
+        max_deflection[fi[changed]] = 0.0
+        deflection_region[fi] = fr
+        max_deflection[fi] = np.maximum(max_deflection[fi], depth)
+        fn = np.zeros(len(f_sel))
+        for m in np.flatnonzero(depth > 0).tolist():
+            fn[m] = layer_force(
+                region_params[fr[m]],
+                float(depth[m]),
+                float(max_deflection[fi[m]]),
+                impactors[fi[m]],
+                include_end_stop=False,
             )
-        jf = stack[frame_slot]
-        lever = self.point - origins[frame_slot]
-        # Velocity of the contact point: v_o + w x r, so d . v = d . v_o + (r x d) . w for a direction d:
-        # one 6-vector (d, r x d) per direction contracts the frame Jacobian (C, 6, nv) directly.
-        directions = np.stack([self.normal, self.tangent1, self.tangent2], axis=1)  # (C, 3, 3)
-        rx, ry, rz = lever[:, 0, None], lever[:, 1, None], lever[:, 2, None]
-        dx, dy, dz = directions[:, :, 0], directions[:, :, 1], directions[:, :, 2]
-        moment = np.stack([ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx], axis=2)  # r x d
-        weights = np.concatenate([directions, moment], axis=2)  # (C, 3, 6)
-        rows = np.einsum("cdk,ckv->cdv", weights, jf)
-        on_vehicle = self.kind != 0
-        rows[on_vehicle, :, iv_vehicle] -= directions[on_vehicle, :, 0]  # relative to the vehicle (+x)
-        return rows.reshape(-1, model.nv)
+        loaded = np.flatnonzero(fn > 0)
+        loaded_sel, fn_loaded = f_sel[loaded], fn[loaded]
+        gaps_stop = region_offset[fr] - depth
+        stopped = np.flatnonzero(gaps_stop < margin)
+        stop_sel, stop_gap = f_sel[stopped], gaps_stop[stopped]
+    nr, nl, ns = len(r_sel), len(loaded_sel), len(stop_sel)
+    sel = np.concatenate([r_sel, loaded_sel, stop_sel])
+    kind = np.repeat(np.array([1, 2, 3]), (nr, nl, ns))
+    gaps = np.concatenate([gap[r_sel], np.zeros(nl), stop_gap])
+    normal_force = np.zeros(nr + nl + ns)
+    normal_force[nr : nr + nl] = fn_loaded
+    return vi[sel], cpt[sel], directions[sel], kind, regions[sel], gaps, normal_force, nr
+
+
+def _assemble(gi, points, radius, vehicle_part, settings) -> _Contacts:
+    """All contacts of a step: ground contacts of the probes ``gi`` followed by the vehicle's."""
+    c = _Contacts()
+    ng = len(gi)
+    g_gap = points[gi, 2] - radius[gi]
+    g_point = points[gi].copy()
+    g_point[:, 2] -= radius[gi]
+    g_dirs = np.broadcast_to(_GROUND_DIRECTIONS, (ng, 3, 3))
+    if vehicle_part is None:
+        c.probe, c.point, c.directions = gi, g_point, np.array(g_dirs)
+        c.kind = np.zeros(ng, dtype=int)
+        c.region = np.full(ng, -1)
+        gaps = g_gap
+        c.normal_force = np.zeros(ng)
+        c.foam = None
+    else:
+        probe, point, dirs, kind, region, gaps_v, fn, nr = vehicle_part
+        c.probe = np.concatenate([gi, probe])
+        c.point = np.concatenate([g_point, point])
+        c.directions = np.concatenate([g_dirs, dirs])
+        c.kind = np.concatenate([np.zeros(ng, dtype=int), kind])
+        c.region = np.concatenate([np.full(ng, -1), region])
+        gaps = np.concatenate([g_gap, gaps_v])
+        c.normal_force = np.concatenate([np.zeros(ng), fn])
+        n_foam = int(np.count_nonzero(kind == 2))
+        c.foam = (ng + nr, ng + nr + n_foam) if n_foam else None
+    foam = c.kind == 2
+    c.rigid = ~foam
+    c.target = _targets(gaps, settings.dt, settings)
+    c.mu = np.where(c.kind == 0, settings.ground_friction, settings.friction)
+    c.bound = np.where(foam, settings.friction * c.normal_force * settings.dt, 0.0)
+    return c
+
+
+def _jacobian(contacts: _Contacts, model, data, probes, origins, iv_vehicle: int) -> np.ndarray:
+    """Contact-frame Jacobian rows (n, t1, t2 per contact) of the relative velocity, shape (3C, nv)."""
+    frame_slot = probes.frame_index[contacts.probe]
+    used = np.unique(frame_slot)
+    stack = np.empty((len(probes.frame_ids), 6, model.nv))
+    for f in used.tolist():
+        stack[f] = pin.getFrameJacobian(
+            model, data, probes.frame_ids[f], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+    jf = stack[frame_slot]
+    lever = contacts.point - origins[frame_slot]
+    # Velocity of the contact point: v_o + w x r, so d . v = d . v_o + (r x d) . w for a direction d:
+    # one 6-vector (d, r x d) per direction contracts the frame Jacobian (C, 6, nv) directly.
+    directions = contacts.directions  # (C, 3, 3)
+    rx, ry, rz = lever[:, 0, None], lever[:, 1, None], lever[:, 2, None]
+    dx, dy, dz = directions[:, :, 0], directions[:, :, 1], directions[:, :, 2]
+    moment = np.stack([ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx], axis=2)  # r x d
+    weights = np.concatenate([directions, moment], axis=2)  # (C, 3, 6)
+    rows = np.einsum("cdk,ckv->cdv", weights, jf)
+    on_vehicle = contacts.kind != 0
+    rows[on_vehicle, :, iv_vehicle] -= directions[on_vehicle, :, 0]  # relative to the vehicle (+x)
+    return rows.reshape(-1, model.nv)
 
 
 def integrate(
@@ -428,135 +500,61 @@ def integrate(
                 rot = placements[:n_probe_frames, :3, :3]
                 pos = placements[:n_probe_frames, :3, 3]
                 points = probes.world_positions(rot, pos)
-                parts = []
+                pz = points[:, 2]
+                bottom = pz - radius
                 # Ground: normal +z, tangents x and y.
-                gi = np.flatnonzero(points[:, 2] - radius < margin)
-                if len(gi):
-                    gap = points[gi, 2] - radius[gi]
-                    cpt = points[gi].copy()
-                    cpt[:, 2] -= radius[gi]
-                    parts.append(
-                        _Contacts.build(
-                            gi,
-                            cpt,
-                            _EZ,
-                            _EX,
-                            _EY,
-                            0,
-                            -1,
-                            True,
-                            _targets(gap, dt, settings),
-                            settings.ground_friction,
-                            0.0,
-                        )
-                    )
-                # Vehicle.
+                gi = np.flatnonzero(bottom < margin)
+                ng = len(gi)
+                # Vehicle (broad phase: ahead of the front's leading x, under its height bound, within
+                # its width; then the exact distance to the profile).
                 rel_x = points[:, 0] - q[iq_vehicle]
                 near = (
                     (rel_x - radius < margin + 0.02)
-                    & (points[:, 2] - radius < height_bound(rel_x) + margin)
+                    & (bottom < height_bound(rel_x) + margin)
                     & (np.abs(points[:, 1]) <= vehicle.half_width)
                 )
                 idx = np.flatnonzero(near)
+                vehicle_part = None
                 if len(idx):
-                    dist = vehicle.distance(np.column_stack([rel_x[idx], points[idx, 2]]))
-                    clearance = dist.distance - radius[idx]
-                    at_start = (dist.arclength <= 1e-9) & (points[idx, 2] < first_knot[1])
+                    dist = vehicle.distance(np.column_stack([rel_x[idx], pz[idx]]))
+                    r_idx = radius[idx]
+                    clearance = dist.distance - r_idx
+                    at_start = (dist.arclength <= 1e-9) & (pz[idx] < first_knot[1])
                     at_end = dist.arclength >= profile_length - 1e-9
-                    clearance = np.where(at_start | at_end, np.abs(dist.distance) - radius[idx], clearance)
+                    clearance = np.where(at_start | at_end, np.abs(dist.distance) - r_idx, clearance)
                     hit = np.flatnonzero(clearance < margin)
                     if len(hit):
-                        vi = idx[hit]
-                        gap = clearance[hit]
-                        regions = segment_region[dist.segment[hit]]
-                        n2 = dist.normal[hit]
-                        normal = np.column_stack([n2[:, 0], np.zeros(len(hit)), n2[:, 1]])
-                        tangent2 = np.column_stack([n2[:, 1], np.zeros(len(hit)), -n2[:, 0]])
-                        cpt = points[vi] - radius[vi, None] * normal
-                        foam_hit = region_is_foam[regions]
-                        # Rigid regions (windscreen, roof).
-                        r_sel = np.flatnonzero(~foam_hit)
-                        if len(r_sel):
-                            parts.append(
-                                _Contacts.build(
-                                    vi[r_sel],
-                                    cpt[r_sel],
-                                    normal[r_sel],
-                                    _EY,
-                                    tangent2[r_sel],
-                                    1,
-                                    regions[r_sel],
-                                    True,
-                                    _targets(gap[r_sel], dt, settings),
-                                    settings.friction,
-                                    0.0,
-                                )
-                            )
-                        f_sel = np.flatnonzero(foam_hit)
-                        if len(f_sel):
-                            fi, fr, depth = vi[f_sel], regions[f_sel], -gap[f_sel]
-                            changed = deflection_region[fi] != fr
-                            max_deflection[fi[changed]] = 0.0
-                            deflection_region[fi] = fr
-                            max_deflection[fi] = np.maximum(max_deflection[fi], depth)
-                            fn = np.zeros(len(f_sel))
-                            for m in np.flatnonzero(depth > 0):
-                                fn[m] = layer_force(
-                                    region_params[fr[m]],
-                                    float(depth[m]),
-                                    float(max_deflection[fi[m]]),
-                                    impactors[fi[m]],
-                                    include_end_stop=False,
-                                )
-                            loaded = np.flatnonzero(fn > 0)
-                            if len(loaded):
-                                sel = f_sel[loaded]
-                                foam = _Contacts.build(
-                                    vi[sel],
-                                    cpt[sel],
-                                    normal[sel],
-                                    _EY,
-                                    tangent2[sel],
-                                    2,
-                                    regions[sel],
-                                    False,
-                                    np.zeros(len(sel)),
-                                    settings.friction,
-                                    settings.friction * fn[loaded] * dt,
-                                )
-                                foam.normal_force = fn[loaded]
-                                parts.append(foam)
-                            stop_gap = region_offset[fr] - depth
-                            stopped = np.flatnonzero(stop_gap < margin)
-                            if len(stopped):
-                                sel = f_sel[stopped]
-                                parts.append(
-                                    _Contacts.build(
-                                        vi[sel],
-                                        cpt[sel],
-                                        normal[sel],
-                                        _EY,
-                                        tangent2[sel],
-                                        3,
-                                        regions[sel],
-                                        True,
-                                        _targets(stop_gap[stopped], dt, settings),
-                                        settings.friction,
-                                        0.0,
-                                    )
-                                )
+                        vehicle_part = _vehicle_contacts(
+                            hit,
+                            idx[hit],
+                            clearance[hit],
+                            dist,
+                            points,
+                            radius,
+                            segment_region,
+                            region_is_foam,
+                            region_params,
+                            region_offset,
+                            max_deflection,
+                            deflection_region,
+                            layer_force,
+                            impactors,
+                            margin,
+                        )
+                        vi, gap = vehicle_part[0], clearance[hit]
                         heads = np.flatnonzero(head_probes[vi])
                         if len(heads):
                             head_touch = dist.closest[hit[heads[np.argmin(gap[heads])]]]
-                if parts:
-                    contacts = _Contacts.concatenate(parts)
-                    jac = contacts.jacobian(model, data, probes, pos, iv_vehicle)
-                    if contacts.normal_force is not None:
-                        loaded = contacts.normal_force > 0
-                        tau_foam = jac[0::3][loaded].T @ contacts.normal_force[loaded]
-                        n_xz = contacts.normal[loaded][:, [0, 2]] * contacts.normal_force[loaded, None]
-                        np.add.at(foam_forces, contacts.region[loaded], n_xz)
-                        heads = head_probes[contacts.probe[loaded]]
+                if ng or vehicle_part is not None:
+                    contacts = _assemble(gi, points, radius, vehicle_part, settings)
+                    jac = _jacobian(contacts, model, data, probes, pos, iv_vehicle)
+                    if contacts.foam is not None:
+                        f0, f1 = contacts.foam
+                        fn = contacts.normal_force[f0:f1]
+                        tau_foam = jac[3 * f0 : 3 * f1 : 3].T @ fn
+                        n_xz = contacts.directions[f0:f1, 0][:, [0, 2]] * fn[:, None]
+                        np.add.at(foam_forces, contacts.region[f0:f1], n_xz)
+                        heads = head_probes[contacts.probe[f0:f1]]
                         rec_head[k] += n_xz[heads].sum(axis=0)
             # --- implicit solve
             m_tilde = mass.copy()
@@ -602,10 +600,11 @@ def integrate(
                 friction_work = impulses[1::3] @ u_mid[1::3] + impulses[2::3] @ u_mid[2::3]
                 works[1] += float(normal_work)
                 works[2] += float(friction_work)
+                directions = contacts.directions
                 f3 = (
-                    lam3[:, :1] * contacts.normal
-                    + lam3[:, 1:2] * contacts.tangent1
-                    + lam3[:, 2:] * contacts.tangent2
+                    lam3[:, :1] * directions[:, 0]
+                    + lam3[:, 1:2] * directions[:, 1]
+                    + lam3[:, 2:] * directions[:, 2]
                 ) / dt
                 ground = contacts.kind == 0
                 rec_ground[k] += f3[ground].sum(axis=0)
