@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
@@ -206,6 +207,16 @@ class BoundJointResistance:
         over = np.maximum(qj - self.upper, 0.0)
         under = np.maximum(self.lower - qj, 0.0)
         excursion = over - under  # signed: positive past the upper limit
+        torque = np.zeros(self.nv)
+        damping_torque = np.zeros(self.nv)
+        if not excursion.any():
+            # No joint in a stop (the usual case): the stop terms vanish; the same arithmetic without them.
+            damping_part = -self.c * vj
+            torque[self.iv] = -self.k * dq + damping_part
+            damping_torque[self.iv] = damping_part
+            energy = 0.5 * float(self.k @ (dq * dq))
+            stiffness, damping = self._free_tangent
+            return JointTerms(torque, stiffness, damping, energy, damping_torque)
         e = np.abs(excursion)
         ks, er = law.stop_stiffness, law.stop_reference
         in_stop = e > 0
@@ -215,12 +226,21 @@ class BoundJointResistance:
         damping_part = -(self.c + c_stop) * vj
         tau = -self.k * dq + tau_stop + damping_part
         energy = 0.5 * float(self.k @ (dq * dq)) + float(np.sum(ks * (e**2 / 2 + e**3 / (3 * er))))
-        torque = np.zeros(self.nv)
         stiffness = np.zeros(self.nv)
         damping = np.zeros(self.nv)
-        damping_torque = np.zeros(self.nv)
         torque[self.iv] = tau
         stiffness[self.iv] = self.k + k_stop
         damping[self.iv] = self.c + c_stop
         damping_torque[self.iv] = damping_part
         return JointTerms(torque, stiffness, damping, energy, damping_torque)
+
+    @cached_property
+    def _free_tangent(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stiffness and damping (read-only, length nv) while no joint is in a stop."""
+        stiffness = np.zeros(self.nv)
+        damping = np.zeros(self.nv)
+        stiffness[self.iv] = self.k
+        damping[self.iv] = self.c
+        stiffness.setflags(write=False)
+        damping.setflags(write=False)
+        return stiffness, damping
