@@ -82,10 +82,7 @@ class BezierProfile:
     _vertex_normal: np.ndarray = field(init=False, repr=False)
     _coarse: tuple = field(init=False, repr=False, compare=False)
     _candidates: np.ndarray = field(init=False, repr=False, compare=False)
-    _chord_start_x: np.ndarray = field(init=False, repr=False, compare=False)
-    _chord_start_z: np.ndarray = field(init=False, repr=False, compare=False)
-    _chord_dx: np.ndarray = field(init=False, repr=False, compare=False)
-    _chord_dz: np.ndarray = field(init=False, repr=False, compare=False)
+    _chords: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         knots = np.asarray(self.knots, dtype=float)
@@ -155,10 +152,9 @@ class BezierProfile:
         object.__setattr__(self, "_coarse", coarse)
         cand = (np.arange(len(cel))[:, None] - 1) * m + np.arange(3 * m)[None, :]
         object.__setattr__(self, "_candidates", np.clip(cand, 0, len(edge_length) - 1))
-        object.__setattr__(self, "_chord_start_x", _readonly(poly[:-1, 0]))
-        object.__setattr__(self, "_chord_start_z", _readonly(poly[:-1, 1]))
-        object.__setattr__(self, "_chord_dx", _readonly(direction[:, 0]))
-        object.__setattr__(self, "_chord_dz", _readonly(direction[:, 1]))
+        # Fine chords packed as rows (start x, start z, direction x, direction z, length): one gather each.
+        chords = np.column_stack([poly[:-1, 0], poly[:-1, 1], direction[:, 0], direction[:, 1], edge_length])
+        object.__setattr__(self, "_chords", _readonly(chords))
 
     @staticmethod
     def _bezier(ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -202,9 +198,8 @@ class BezierProfile:
         dx, dz = rx - s * ex, rz - s * ez
         kc = np.argmin(dx * dx + dz * dz, axis=1)
         cand = self._candidates[kc]
-        ax, az = self._chord_start_x[cand], self._chord_start_z[cand]
-        fx, fz = self._chord_dx[cand], self._chord_dz[cand]
-        length = self._chord_length[cand]
+        chord = self._chords[cand]  # (P, candidates, 5)
+        ax, az, fx, fz, length = (chord[..., i] for i in range(5))
         rx, rz = px - ax, pz - az
         s = np.minimum(np.maximum(rx * fx + rz * fz, 0.0), length)
         dx, dz = rx - s * fx, rz - s * fz
@@ -213,13 +208,17 @@ class BezierProfile:
         rows = np.arange(len(p))
         k = cand[rows, j]
         sk = s[rows, j]
-        closest = np.column_stack([ax[rows, j] + sk * fx[rows, j], az[rows, j] + sk * fz[rows, j]])
-        frac = (sk / self._chord_length[k])[:, None]
+        ck = self._chords[k]
+        closest = np.empty((len(p), 2))
+        closest[:, 0] = ck[:, 0] + sk * ck[:, 2]
+        closest[:, 1] = ck[:, 1] + sk * ck[:, 3]
+        frac = (sk / ck[:, 4])[:, None]
         normal = (1.0 - frac) * self._vertex_normal[k] + frac * self._vertex_normal[k + 1]
-        normal /= np.linalg.norm(normal, axis=1)[:, None]
+        nx, nz = normal[:, 0], normal[:, 1]
+        normal /= np.sqrt(nx * nx + nz * nz)[:, None]
         offset = p - closest
         dist = np.sqrt(d2[rows, j])
-        sign = np.where(offset[:, 0] * normal[:, 0] + offset[:, 1] * normal[:, 1] >= 0.0, 1.0, -1.0)
+        sign = np.where(offset[:, 0] * nx + offset[:, 1] * nz >= 0.0, 1.0, -1.0)
         return ProfileDistance(
             distance=sign * dist,
             normal=normal,
