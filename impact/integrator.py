@@ -191,15 +191,13 @@ class _HeightBound:
         return np.where(inside, self.top[np.clip(i, 0, len(self.top) - 1)], -np.inf)
 
 
-_GROUND_DIRECTIONS = np.array([_EZ, _EX, _EY])  # normal, tangent 1, tangent 2 of a ground contact
-
-
 class _Contacts:
-    """The contacts of one step as arrays (one row per contact).
+    """The contacts of one step (one entry per contact).
 
-    Order: ground, rigid vehicle regions, foam (friction only), compaction end stops. ``directions`` is
-    (C, 3, 3): normal, tangent 1, tangent 2 per contact; ``foam`` the slice (start, stop) of the foam
-    contacts, or None.
+    Contact order: ground, rigid vehicle regions, foam (friction only), compaction end stops.
+
+    A step has a handful of contacts, so they are assembled as Python lists (scalar arithmetic is far
+    cheaper than numpy's per-call cost at this size); arrays are built once for the linear algebra.
     """
 
     __slots__ = (
@@ -208,6 +206,7 @@ class _Contacts:
         "foam",
         "kind",
         "mu",
+        "n_ground",
         "normal_force",
         "point",
         "probe",
@@ -216,15 +215,44 @@ class _Contacts:
         "target",
     )
 
+    def __init__(self) -> None:
+        self.probe: list[int] = []
+        self.point: list[tuple[float, float, float]] = []
+        self.directions: list[tuple[tuple[float, float, float], ...]] = []
+        self.kind: list[int] = []
+        self.region: list[int] = []
+        self.target: list[float] = []
+        self.mu: list[float] = []
+        self.rigid: list[bool] = []
+        self.bound: list[float] = []
+        self.normal_force: list[float] = []
+        self.n_ground = 0
+        self.foam: tuple[int, int] | None = None
 
-def _vehicle_contacts(
-    hit,
-    vi,
-    gap,
-    dist,
+    def add(self, probe, point, directions, kind, region, target, mu, bound=0.0, normal_force=0.0) -> None:
+        self.probe.append(probe)
+        self.point.append(point)
+        self.directions.append(directions)
+        self.kind.append(kind)
+        self.region.append(region)
+        self.target.append(target)
+        self.mu.append(mu)
+        self.rigid.append(kind != 2)
+        self.bound.append(bound)
+        self.normal_force.append(normal_force)
+
+
+_GROUND_DIRECTIONS = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # normal, tangent 1, tangent 2
+
+
+def _find_contacts(
+    gi,
     points,
     radius,
-    segment_region,
+    hit_probes,
+    hit_gap,
+    hit_region,
+    hit_normal,
     region_is_foam,
     region_params,
     region_offset,
@@ -233,111 +261,86 @@ def _vehicle_contacts(
     layer_force,
     impactors,
     margin,
-):
-    """Vehicle contacts of the probes ``vi`` (clearance ``gap``): rigid regions, loaded foam, end stops.
+    settings,
+) -> _Contacts:
+    """Collect the contacts of one step from the ground candidates ``gi`` and the vehicle hits (lists).
 
-    Updates the foam's deflection memory (``max_deflection``, ``deflection_region``) in place. Returns
-    (probe, point, directions, kind, region, gap, normal_force) with the rows in contact order.
+    Updates the foam's deflection memory (``max_deflection``, ``deflection_region``, lists) in place.
     """
-    regions = segment_region[dist.segment[hit]]
-    n2 = dist.normal[hit]
-    nh = len(hit)
-    directions = np.zeros((nh, 3, 3))
-    directions[:, 0, 0] = n2[:, 0]
-    directions[:, 0, 2] = n2[:, 1]
-    directions[:, 1, 1] = 1.0
-    directions[:, 2, 0] = n2[:, 1]
-    directions[:, 2, 2] = -n2[:, 0]
-    cpt = points[vi] - radius[vi, None] * directions[:, 0]
-    foam_hit = region_is_foam[regions]
-    r_sel = np.flatnonzero(~foam_hit)
-    f_sel = np.flatnonzero(foam_hit)
-    loaded_sel = stop_sel = f_sel[:0]
-    fn_loaded = stop_gap = gap[:0]
-    if len(f_sel):
-        fi, fr, depth = vi[f_sel], regions[f_sel], -gap[f_sel]
-        changed = deflection_region[fi] != fr
-        max_deflection[fi[changed]] = 0.0
-        deflection_region[fi] = fr
-        max_deflection[fi] = np.maximum(max_deflection[fi], depth)
-        fn = np.zeros(len(f_sel))
-        for m in np.flatnonzero(depth > 0).tolist():
-            fn[m] = layer_force(
-                region_params[fr[m]],
-                float(depth[m]),
-                float(max_deflection[fi[m]]),
-                impactors[fi[m]],
-                include_end_stop=False,
-            )
-        loaded = np.flatnonzero(fn > 0)
-        loaded_sel, fn_loaded = f_sel[loaded], fn[loaded]
-        gaps_stop = region_offset[fr] - depth
-        stopped = np.flatnonzero(gaps_stop < margin)
-        stop_sel, stop_gap = f_sel[stopped], gaps_stop[stopped]
-    nr, nl, ns = len(r_sel), len(loaded_sel), len(stop_sel)
-    sel = np.concatenate([r_sel, loaded_sel, stop_sel])
-    kind = np.repeat(np.array([1, 2, 3]), (nr, nl, ns))
-    gaps = np.concatenate([gap[r_sel], np.zeros(nl), stop_gap])
-    normal_force = np.zeros(nr + nl + ns)
-    normal_force[nr : nr + nl] = fn_loaded
-    return vi[sel], cpt[sel], directions[sel], kind, regions[sel], gaps, normal_force, nr
+    dt = settings.dt
+    contacts = _Contacts()
+    for i in gi:
+        x, y, z = points[i]
+        r = radius[i]
+        contacts.add(
+            i,
+            (x, y, z - r),
+            _GROUND_DIRECTIONS,
+            0,
+            -1,
+            _target(z - r, dt, settings),
+            settings.ground_friction,
+        )
+    contacts.n_ground = len(gi)
+    friction = settings.friction
+    foam_rows = []
+    stop_rows = []
+    for i, gap, region, (nx, nz) in zip(hit_probes, hit_gap, hit_region, hit_normal, strict=True):
+        x, y, z = points[i]
+        r = radius[i]
+        point = (x - r * nx, y, z - r * nz)
+        directions = ((nx, 0.0, nz), (0.0, 1.0, 0.0), (nz, 0.0, -nx))
+        if not region_is_foam[region]:
+            contacts.add(i, point, directions, 1, region, _target(gap, dt, settings), friction)
+            continue
+        depth = -gap
+        if deflection_region[i] != region:
+            max_deflection[i] = 0.0
+        deflection_region[i] = region
+        peak = max_deflection[i] = max(max_deflection[i], depth)
+        if depth > 0:
+            fn = layer_force(region_params[region], depth, peak, impactors[i], include_end_stop=False)
+            if fn > 0:
+                foam_rows.append((i, point, directions, region, fn))
+        stop_gap = region_offset[region] - depth
+        if stop_gap < margin:
+            stop_rows.append((i, point, directions, region, stop_gap))
+    if foam_rows:
+        start = len(contacts.probe)
+        for i, point, directions, region, fn in foam_rows:
+            contacts.add(i, point, directions, 2, region, 0.0, friction, friction * fn * dt, fn)
+        contacts.foam = (start, start + len(foam_rows))
+    for i, point, directions, region, stop_gap in stop_rows:
+        contacts.add(i, point, directions, 3, region, _target(stop_gap, dt, settings), friction)
+    return contacts
 
 
-def _assemble(gi, points, radius, vehicle_part, settings) -> _Contacts:
-    """All contacts of a step: ground contacts of the probes ``gi`` followed by the vehicle's."""
-    c = _Contacts()
-    ng = len(gi)
-    g_gap = points[gi, 2] - radius[gi]
-    g_point = points[gi].copy()
-    g_point[:, 2] -= radius[gi]
-    g_dirs = np.broadcast_to(_GROUND_DIRECTIONS, (ng, 3, 3))
-    if vehicle_part is None:
-        c.probe, c.point, c.directions = gi, g_point, np.array(g_dirs)
-        c.kind = np.zeros(ng, dtype=int)
-        c.region = np.full(ng, -1)
-        gaps = g_gap
-        c.normal_force = np.zeros(ng)
-        c.foam = None
-    else:
-        probe, point, dirs, kind, region, gaps_v, fn, nr = vehicle_part
-        c.probe = np.concatenate([gi, probe])
-        c.point = np.concatenate([g_point, point])
-        c.directions = np.concatenate([g_dirs, dirs])
-        c.kind = np.concatenate([np.zeros(ng, dtype=int), kind])
-        c.region = np.concatenate([np.full(ng, -1), region])
-        gaps = np.concatenate([g_gap, gaps_v])
-        c.normal_force = np.concatenate([np.zeros(ng), fn])
-        n_foam = int(np.count_nonzero(kind == 2))
-        c.foam = (ng + nr, ng + nr + n_foam) if n_foam else None
-    foam = c.kind == 2
-    c.rigid = ~foam
-    c.target = _targets(gaps, settings.dt, settings)
-    c.mu = np.where(c.kind == 0, settings.ground_friction, settings.friction)
-    c.bound = np.where(foam, settings.friction * c.normal_force * settings.dt, 0.0)
-    return c
+def _jacobian(
+    contacts: _Contacts, model, data, probes, frame_index, origins, iv_vehicle: int, directions, stack
+) -> np.ndarray:
+    """Contact-frame Jacobian rows (n, t1, t2 per contact) of the relative velocity, shape (3C, nv).
 
-
-def _jacobian(contacts: _Contacts, model, data, probes, origins, iv_vehicle: int) -> np.ndarray:
-    """Contact-frame Jacobian rows (n, t1, t2 per contact) of the relative velocity, shape (3C, nv)."""
-    frame_slot = probes.frame_index[contacts.probe]
-    used = np.unique(frame_slot)
-    stack = np.empty((len(probes.frame_ids), 6, model.nv))
-    for f in used.tolist():
+    ``frame_index`` is the probes' frame slots (a list), ``origins`` the frames' origins (lists),
+    ``directions`` the contacts' (C, 3, 3) directions, ``stack`` a (F, 6, nv) buffer for frame Jacobians.
+    """
+    slots = [frame_index[i] for i in contacts.probe]
+    for f in set(slots):
         stack[f] = pin.getFrameJacobian(
             model, data, probes.frame_ids[f], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
-    jf = stack[frame_slot]
-    lever = contacts.point - origins[frame_slot]
     # Velocity of the contact point: v_o + w x r, so d . v = d . v_o + (r x d) . w for a direction d:
     # one 6-vector (d, r x d) per direction contracts the frame Jacobian (C, 6, nv) directly.
-    directions = contacts.directions  # (C, 3, 3)
-    rx, ry, rz = lever[:, 0, None], lever[:, 1, None], lever[:, 2, None]
-    dx, dy, dz = directions[:, :, 0], directions[:, :, 1], directions[:, :, 2]
-    moment = np.stack([ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx], axis=2)  # r x d
-    weights = np.concatenate([directions, moment], axis=2)  # (C, 3, 6)
-    rows = np.einsum("cdk,ckv->cdv", weights, jf)
-    on_vehicle = contacts.kind != 0
-    rows[on_vehicle, :, iv_vehicle] -= directions[on_vehicle, :, 0]  # relative to the vehicle (+x)
+    weights = []
+    for (px, py, pz), slot, axes in zip(contacts.point, slots, contacts.directions, strict=True):
+        ox, oy, oz = origins[slot]
+        rx, ry, rz = px - ox, py - oy, pz - oz
+        weights.append(
+            [(dx, dy, dz, ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx) for dx, dy, dz in axes]
+        )
+    rows = np.einsum("cdk,ckv->cdv", np.array(weights), stack[slots])
+    ng = contacts.n_ground
+    if ng < len(slots):  # relative to the vehicle (+x)
+        rows[ng:, :, iv_vehicle] -= directions[ng:, :, 0]
     return rows.reshape(-1, model.nv)
 
 
@@ -432,8 +435,13 @@ def integrate(
 
     q = np.array(q0, dtype=float)
     v = np.array(v0, dtype=float)
-    max_deflection = np.zeros(n_probes)
-    deflection_region = np.full(n_probes, -1)
+    max_deflection = [0.0] * n_probes  # per probe: largest foam deflection [m] in deflection_region
+    deflection_region = [-1] * n_probes
+    radius_list = radius.tolist()
+    frame_index = probes.frame_index.tolist()
+    region_is_foam_list = region_is_foam.tolist()
+    region_offset_list = region_offset.tolist()
+    jacobian_stack = np.zeros((len(probes.frame_ids), 6, nv))
     warm: dict[tuple[int, int], np.ndarray] = {}
     works = np.zeros(4)  # foam, contact normal, friction, damping
     e0 = None
@@ -514,7 +522,7 @@ def integrate(
                     & (np.abs(points[:, 1]) <= vehicle.half_width)
                 )
                 idx = np.flatnonzero(near)
-                vehicle_part = None
+                hits = ()
                 if len(idx):
                     dist = vehicle.distance(np.column_stack([rel_x[idx], pz[idx]]))
                     r_idx = radius[idx]
@@ -524,38 +532,56 @@ def integrate(
                     clearance = np.where(at_start | at_end, np.abs(dist.distance) - r_idx, clearance)
                     hit = np.flatnonzero(clearance < margin)
                     if len(hit):
-                        vehicle_part = _vehicle_contacts(
-                            hit,
-                            idx[hit],
-                            clearance[hit],
-                            dist,
-                            points,
-                            radius,
-                            segment_region,
-                            region_is_foam,
-                            region_params,
-                            region_offset,
-                            max_deflection,
-                            deflection_region,
-                            layer_force,
-                            impactors,
-                            margin,
+                        vi, gap = idx[hit], clearance[hit]
+                        hits = (
+                            vi.tolist(),
+                            gap.tolist(),
+                            segment_region[dist.segment[hit]].tolist(),
+                            dist.normal[hit].tolist(),
                         )
-                        vi, gap = vehicle_part[0], clearance[hit]
                         heads = np.flatnonzero(head_probes[vi])
                         if len(heads):
                             head_touch = dist.closest[hit[heads[np.argmin(gap[heads])]]]
-                if ng or vehicle_part is not None:
-                    contacts = _assemble(gi, points, radius, vehicle_part, settings)
-                    jac = _jacobian(contacts, model, data, probes, pos, iv_vehicle)
-                    if contacts.foam is not None:
-                        f0, f1 = contacts.foam
-                        fn = contacts.normal_force[f0:f1]
-                        tau_foam = jac[3 * f0 : 3 * f1 : 3].T @ fn
-                        n_xz = contacts.directions[f0:f1, 0][:, [0, 2]] * fn[:, None]
-                        np.add.at(foam_forces, contacts.region[f0:f1], n_xz)
-                        heads = head_probes[contacts.probe[f0:f1]]
-                        rec_head[k] += n_xz[heads].sum(axis=0)
+                if ng or hits:
+                    found = _find_contacts(
+                        gi.tolist(),
+                        points.tolist(),
+                        radius_list,
+                        *(hits or ((), (), (), ())),
+                        region_is_foam_list,
+                        region_params,
+                        region_offset_list,
+                        max_deflection,
+                        deflection_region,
+                        layer_force,
+                        impactors,
+                        margin,
+                        settings,
+                    )
+                    if found.probe:
+                        contacts = found
+                        directions = np.array(contacts.directions)  # (C, 3, 3): normal, tangent 1, tangent 2
+                        probe_index = np.array(contacts.probe)
+                        region_index = np.array(contacts.region)
+                        jac = _jacobian(
+                            contacts,
+                            model,
+                            data,
+                            probes,
+                            frame_index,
+                            pos.tolist(),
+                            iv_vehicle,
+                            directions,
+                            jacobian_stack,
+                        )
+                        if contacts.foam is not None:
+                            f0, f1 = contacts.foam
+                            fn = np.array(contacts.normal_force[f0:f1])
+                            tau_foam = jac[3 * f0 : 3 * f1 : 3].T @ fn
+                            n_xz = directions[f0:f1, 0][:, [0, 2]] * fn[:, None]
+                            np.add.at(foam_forces, region_index[f0:f1], n_xz)
+                            heads = head_probes[probe_index[f0:f1]]
+                            rec_head[k] += n_xz[heads].sum(axis=0)
             # --- implicit solve
             m_tilde = mass.copy()
             m_tilde[np.diag_indices(nv)] += diag
@@ -580,7 +606,7 @@ def integrate(
                     rigid=contacts.rigid,
                     bound=contacts.bound,
                 )
-                keys = list(zip(contacts.probe.tolist(), contacts.kind.tolist(), strict=True))
+                keys = list(zip(contacts.probe, contacts.kind, strict=True))
                 start = np.concatenate([warm.get(key, _ZERO3) for key in keys])
                 impulses, _ = solve_pgs(problem, start, max_sweeps=settings.pgs_sweeps)
                 v_new = v_free + minv_jt @ impulses
@@ -600,18 +626,17 @@ def integrate(
                 friction_work = impulses[1::3] @ u_mid[1::3] + impulses[2::3] @ u_mid[2::3]
                 works[1] += float(normal_work)
                 works[2] += float(friction_work)
-                directions = contacts.directions
                 f3 = (
                     lam3[:, :1] * directions[:, 0]
                     + lam3[:, 1:2] * directions[:, 1]
                     + lam3[:, 2:] * directions[:, 2]
                 ) / dt
-                ground = contacts.kind == 0
-                rec_ground[k] += f3[ground].sum(axis=0)
-                on_vehicle = ~ground
-                np.add.at(rec_region[k], contacts.region[on_vehicle], f3[on_vehicle][:, [0, 2]])
-                heads = on_vehicle & head_probes[contacts.probe]
-                rec_head[k] += f3[heads][:, [0, 2]].sum(axis=0)
+                ng = contacts.n_ground  # ground contacts come first
+                rec_ground[k] += f3[:ng].sum(axis=0)
+                f3_vehicle = f3[ng:]
+                np.add.at(rec_region[k], region_index[ng:], f3_vehicle[:, [0, 2]])
+                heads = head_probes[probe_index[ng:]]
+                rec_head[k] += f3_vehicle[heads][:, [0, 2]].sum(axis=0)
             rec_region[k] += foam_forces
             if head_touch is not None:
                 point = head_touch

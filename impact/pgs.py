@@ -44,22 +44,30 @@ class ContactProblem:
         G = J M^-1 J^T, shape (3m, 3m), rows ordered (n, t1, t2) per contact.
     free_velocity : np.ndarray
         J v_free [m/s], shape (3m,).
-    target : np.ndarray
+    target : np.ndarray or list of float
         Lower bound of the normal velocity after the step [m/s], shape (m,) (ignored for friction-only).
-    mu : np.ndarray
+    mu : np.ndarray or list of float
         Friction coefficient per contact [-], shape (m,).
-    rigid : np.ndarray
+    rigid : np.ndarray or list of bool
         True for a rigid (unilateral) contact, False for friction-only, shape (m,).
-    bound : np.ndarray
+    bound : np.ndarray or list of float
         Friction-only contacts: the fixed impulse bound mu F_n dt [N s], shape (m,).
+
+    The per-contact fields may be plain lists (the integrator assembles them so): the solver works on
+    Python floats either way.
     """
 
     delassus: np.ndarray
     free_velocity: np.ndarray
-    target: np.ndarray
-    mu: np.ndarray
-    rigid: np.ndarray
-    bound: np.ndarray
+    target: np.ndarray | list[float]
+    mu: np.ndarray | list[float]
+    rigid: np.ndarray | list[bool]
+    bound: np.ndarray | list[float]
+
+
+def _floats(values) -> list:
+    """Return the Python scalars of an array or a sequence as a list."""
+    return values.tolist() if isinstance(values, np.ndarray) else list(values)
 
 
 def solve_pgs(
@@ -102,10 +110,12 @@ def solve_pgs(
         det = a * d - b * c
         inv_t.append((d / det, -b / det, -c / det, a / det))
     diag_n = [max(g[3 * i][3 * i], 1e-12) for i in range(m)]
-    target = problem.target.tolist()
-    mu = problem.mu.tolist()
-    rigid = problem.rigid.tolist()
-    bound = problem.bound.tolist()
+    target, mu, rigid, bound = (
+        _floats(problem.target),
+        _floats(problem.mu),
+        _floats(problem.rigid),
+        _floats(problem.bound),
+    )
     rows = range(n_rows)
     sweeps = 0
     for sweeps in range(1, max_sweeps + 1):  # noqa: B007 (the count is returned)
