@@ -157,7 +157,7 @@ class RawRun:
 _EX = np.array([1.0, 0.0, 0.0])
 _EY = np.array([0.0, 1.0, 0.0])
 _EZ = np.array([0.0, 0.0, 1.0])
-_ZERO3 = np.zeros(3)
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 def _targets(gaps: np.ndarray, dt: float, settings: IntegratorSettings) -> np.ndarray:
@@ -184,11 +184,12 @@ class _HeightBound:
         padded = np.concatenate([np.full(w, -np.inf), top, np.full(w, -np.inf)])
         self.top = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).max(axis=1)
         self.step = step
+        # The bins with one -inf bin either side: bin i is entry i + 1, and any i outside maps to -inf.
+        self._table = np.concatenate([[-np.inf], self.top, [-np.inf]])
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         i = ((x - self.x0) / self.step).astype(int)
-        inside = (i >= 0) & (i < len(self.top))
-        return np.where(inside, self.top[np.clip(i, 0, len(self.top) - 1)], -np.inf)
+        return self._table.take(np.clip(i + 1, 0, len(self._table) - 1))
 
 
 class _Contacts:
@@ -409,6 +410,7 @@ def integrate(
         else None
     )
     head_probes = np.array([name == "head" for name in probes.primitive])
+    head_list = head_probes.tolist()
     sensor_ids = [system.sensor_frames[s] for s in system.sensor_frames]
     sensor_names = tuple(system.sensor_frames)
     # Frames placed every step: the probes' (first, in probe order) and the sensors'. One
@@ -472,7 +474,8 @@ def integrate(
             rec_xv[k] = q[iq_vehicle]
             rec_vv[k] = v[iv_vehicle]
             rec_sensors[k] = placements[sensor_slot, :3, 3]
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            # A finite sum means a finite state (NaN and inf propagate); only then is the full test needed.
+            if not math.isfinite(q.sum() + v.sum()) and not (np.isfinite(q).all() and np.isfinite(v).all()):
                 bad = int(np.flatnonzero(~np.isfinite(v))[0]) if not np.all(np.isfinite(v)) else -1
                 raise SimulationUnstableError(
                     f"simulation went unstable at t = {t * 1e3:.2f} ms: non-finite state "
@@ -487,7 +490,7 @@ def integrate(
                     time=t,
                     where="energy balance",
                 )
-            if head_time is None and k > 0 and (rec_head[k - 1] != 0).any():
+            if head_time is None and k > 0 and (rec_head[k - 1, 0] != 0 or rec_head[k - 1, 1] != 0):
                 head_time = t
             late = stop_after_head_contact is not None and head_time is not None
             if k == n_steps - 1 or (late and t >= head_time + stop_after_head_contact):
@@ -561,8 +564,6 @@ def integrate(
                     if found.probe:
                         contacts = found
                         directions = np.array(contacts.directions)  # (C, 3, 3): normal, tangent 1, tangent 2
-                        probe_index = np.array(contacts.probe)
-                        region_index = np.array(contacts.region)
                         jac = _jacobian(
                             contacts,
                             model,
@@ -578,13 +579,20 @@ def integrate(
                             f0, f1 = contacts.foam
                             fn = np.array(contacts.normal_force[f0:f1])
                             tau_foam = jac[3 * f0 : 3 * f1 : 3].T @ fn
-                            n_xz = directions[f0:f1, 0][:, [0, 2]] * fn[:, None]
-                            np.add.at(foam_forces, region_index[f0:f1], n_xz)
-                            heads = head_probes[probe_index[f0:f1]]
-                            rec_head[k] += n_xz[heads].sum(axis=0)
+                            head_sum = None
+                            for c in range(f0, f1):
+                                (nx, _, nz), force_n = contacts.directions[c][0], contacts.normal_force[c]
+                                fx, fz = nx * force_n, nz * force_n
+                                foam_forces[contacts.region[c]] += (fx, fz)
+                                if head_list[contacts.probe[c]]:
+                                    head_sum = (
+                                        [fx, fz] if head_sum is None else [head_sum[0] + fx, head_sum[1] + fz]
+                                    )
+                            if head_sum is not None:
+                                rec_head[k] += head_sum
             # --- implicit solve
             m_tilde = mass.copy()
-            m_tilde[np.diag_indices(nv)] += diag
+            m_tilde.flat[:: nv + 1] += diag
             factor, info_chol = dpotrf(m_tilde, lower=0, clean=0)
             if info_chol != 0:
                 raise SimulationUnstableError(
@@ -607,11 +615,11 @@ def integrate(
                     bound=contacts.bound,
                 )
                 keys = list(zip(contacts.probe, contacts.kind, strict=True))
-                start = np.concatenate([warm.get(key, _ZERO3) for key in keys])
+                start = [x for key in keys for x in warm.get(key, _ZERO3)]
                 impulses, _ = solve_pgs(problem, start, max_sweeps=settings.pgs_sweeps)
                 v_new = v_free + minv_jt @ impulses
-                lam3 = impulses.reshape(-1, 3)
-                warm = dict(zip(keys, lam3, strict=True))
+                lam = impulses.tolist()
+                warm = {key: lam[3 * c : 3 * c + 3] for c, key in enumerate(keys)}
             else:
                 v_new = v_free
                 warm = {}
@@ -626,17 +634,31 @@ def integrate(
                 friction_work = impulses[1::3] @ u_mid[1::3] + impulses[2::3] @ u_mid[2::3]
                 works[1] += float(normal_work)
                 works[2] += float(friction_work)
-                f3 = (
-                    lam3[:, :1] * directions[:, 0]
-                    + lam3[:, 1:2] * directions[:, 1]
-                    + lam3[:, 2:] * directions[:, 2]
-                ) / dt
+                # Contact forces (impulse / dt) in the world, summed per class in contact order.
                 ng = contacts.n_ground  # ground contacts come first
-                rec_ground[k] += f3[:ng].sum(axis=0)
-                f3_vehicle = f3[ng:]
-                np.add.at(rec_region[k], region_index[ng:], f3_vehicle[:, [0, 2]])
-                heads = head_probes[probe_index[ng:]]
-                rec_head[k] += f3_vehicle[heads][:, [0, 2]].sum(axis=0)
+                ground_sum = head_sum = None
+                region_sum = [[0.0, 0.0] for _ in range(n_regions)]
+                for c, ((nx, ny, nz), (ax, ay, az), (bx, by, bz)) in enumerate(contacts.directions):
+                    l0, l1, l2 = lam[3 * c : 3 * c + 3]
+                    fx = (l0 * nx + l1 * ax + l2 * bx) / dt
+                    fz = (l0 * nz + l1 * az + l2 * bz) / dt
+                    if c < ng:
+                        fy = (l0 * ny + l1 * ay + l2 * by) / dt
+                        if ground_sum is None:
+                            ground_sum = [fx, fy, fz]
+                        else:
+                            ground_sum = [ground_sum[0] + fx, ground_sum[1] + fy, ground_sum[2] + fz]
+                        continue
+                    acc = region_sum[contacts.region[c]]
+                    acc[0] += fx
+                    acc[1] += fz
+                    if head_list[contacts.probe[c]]:
+                        head_sum = [fx, fz] if head_sum is None else [head_sum[0] + fx, head_sum[1] + fz]
+                if ground_sum is not None:
+                    rec_ground[k] += ground_sum
+                rec_region[k] = region_sum
+                if head_sum is not None:
+                    rec_head[k] += head_sum
             rec_region[k] += foam_forces
             if head_touch is not None:
                 point = head_touch
