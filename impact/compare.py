@@ -242,8 +242,15 @@ def read_response_csv(path: str | Path, name: str | None = None) -> ModelRespons
     if not path.is_file():
         raise ComparisonInputError(f"{path}: no such file: give the path of an exported CSV response")
     metadata: dict[str, str] = {"source": str(path)}
-    with open(path, encoding="utf-8-sig", newline="") as stream:
-        lines = stream.read().splitlines()
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as stream:
+            lines = stream.read().splitlines()
+    except UnicodeDecodeError as error:
+        raise ComparisonInputError(
+            f"{path} is not UTF-8 text (byte {error.start}: {error.reason}): export the CSV as UTF-8"
+        ) from None
+    except OSError as error:
+        raise ComparisonInputError(f"{path} cannot be read ({error.strerror}): check the path") from None
     line_no = 0
     while line_no < len(lines) and (not lines[line_no].strip() or lines[line_no].lstrip().startswith("#")):
         text = lines[line_no].lstrip().lstrip("#").strip()
@@ -864,6 +871,10 @@ def plot_overlays(
 # ----------------------------------------------------------------------------------------------------------
 
 
+#: Files that make a folder a pedcert run folder (written by ImpactResult.save); one is enough to say so.
+_RUN_FILES = ("summary.json", "run.npz")
+
+
 def open_source(path: str | Path) -> dict[str, ModelResponse]:
     """Read what ``pedcert compare`` accepts as one side, keyed by case (``FC_40kmh``).
 
@@ -878,13 +889,13 @@ def open_source(path: str | Path) -> dict[str, ModelResponse]:
         return {path.stem: read_response_csv(path)}
     if path.suffix.lower() == ".mme" or (path.is_dir() and any(path.glob("*.mme"))):
         return {path.stem: read_response_isomme(path)}
-    if path.is_dir() and (path / "summary.json").is_file():
-        return {path.name: load_response(path)}
+    if path.is_dir() and any((path / name).is_file() for name in _RUN_FILES):
+        return {path.name: load_response(path)}  # load_run says what an incomplete run folder lacks
     if path.is_dir() and (path / "cases").is_dir():
         found = {
             d.name: load_response(d)
             for d in sorted((path / "cases").iterdir())
-            if (d / "summary.json").is_file()
+            if d.is_dir() and any((d / name).is_file() for name in _RUN_FILES)
         }
         if found:
             return found

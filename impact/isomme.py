@@ -50,6 +50,7 @@ __all__ = [
     "REGION_CODES",
     "SENSOR_CODES",
     "IsoMmeMissingError",
+    "IsoMmeReadError",
     "channel_codes",
     "read_isomme",
     "region_channel",
@@ -144,6 +145,10 @@ class IsoMmeMissingError(ImpactInputError):
     """``pyisomme`` is not installed; the message gives the install line."""
 
 
+class IsoMmeReadError(ImpactInputError):
+    """An ISO-MME data set cannot be read (damaged or not ISO/TS 13499); the message names the fix."""
+
+
 def _pyisomme() -> Any:
     try:
         import pyisomme
@@ -228,15 +233,33 @@ def write_isomme(result: Any, folder: str | os.PathLike[str], test_number: str =
 
 
 def read_isomme(folder: str | os.PathLike[str]) -> dict[str, tuple[np.ndarray, np.ndarray, str]]:
-    """Read an ISO-MME folder back with pyisomme: code -> (time [s], values, unit)."""
+    """Read an ISO-MME folder back with pyisomme: code -> (time [s], values, unit).
+
+    Raises
+    ------
+    IsoMmeMissingError
+        ``pyisomme`` is not installed.
+    IsoMmeReadError
+        The data set is damaged (pyisomme cannot parse a file, a channel's values are not numbers).
+    """
     pyisomme = _pyisomme()
-    iso = pyisomme.Isomme().read(Path(folder))
-    out = {}
-    for channel in iso.channels:
-        data = channel.data
-        out[str(channel.code)] = (
-            np.asarray(data.index, dtype=float),
-            data.iloc[:, 0].to_numpy(float),
-            str(channel.unit),
-        )
+    from pyisomme.errors import PyisommeError
+
+    folder = Path(folder)
+    try:
+        iso = pyisomme.Isomme().read(folder)
+        out = {}
+        for channel in iso.channels:
+            data = channel.data
+            out[str(channel.code)] = (
+                np.asarray(data.index, dtype=float),
+                data.iloc[:, 0].to_numpy(float),
+                str(channel.unit),
+            )
+    except (PyisommeError, OSError, ValueError, KeyError, IndexError, TypeError) as error:
+        raise IsoMmeReadError(
+            f"the ISO-MME data set {folder} cannot be read ({type(error).__name__}: {error}): write it again "
+            "with an ISO/TS 13499 exporter (pyisomme reads it back), or export the result to CSV "
+            "(schema: pedcert.impact.compare)"
+        ) from None
     return out

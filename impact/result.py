@@ -27,8 +27,10 @@ import csv
 import io
 import json
 import os
+import zipfile
+import zlib
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +39,7 @@ import numpy as np
 from pedcert.atomic import atomic_path, write_text
 from pedcert.impact.errors import ImpactInputError
 
-__all__ = ["RUN_SCHEMA", "ImpactResult", "load_run"]
+__all__ = ["RUN_SCHEMA", "ImpactResult", "RunFolderError", "load_run", "read_summary"]
 
 #: Version of the run-folder schema.
 RUN_SCHEMA = "pedcert.impact.run/1"
@@ -318,24 +320,177 @@ def _write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> None:
     write_text(path, buffer.getvalue())
 
 
-def load_run(folder: str | os.PathLike[str]) -> ImpactResult:
-    """Read a run folder written by :meth:`ImpactResult.save`."""
-    folder = Path(folder)
-    summary_path, arrays_path = folder / "summary.json", folder / "run.npz"
-    for path in (summary_path, arrays_path):
-        if not path.is_file():
-            raise ImpactInputError(f"{folder} is not a pedcert impact run folder: {path.name} is missing")
-    try:
-        summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as error:
-        raise ImpactInputError(f"{summary_path} is not valid JSON: {error}") from None
-    if summary.get("schema") != RUN_SCHEMA or "fields" not in summary:
-        raise ImpactInputError(
-            f"{summary_path} has schema {summary.get('schema')!r}; expected {RUN_SCHEMA!r}"
+class RunFolderError(ImpactInputError):
+    """A run folder is missing, incomplete, corrupt or of an older schema.
+
+    The message names the folder, the missing or ill-formed item and the command that rewrites it.
+    """
+
+
+def _rerun_hint(folder: Path, summary: Any) -> str:
+    """Say how to rewrite ``folder``: its ``pedcert impact`` command, or the sweep's for a case folder."""
+    if (folder / "case.json").is_file() and folder.parent.name == "cases":
+        return (
+            f"delete {folder} and rerun the command that wrote {folder.parent.parent} (pedcert matrix, "
+            "sensitivity or uncertainty with the same -o; its finished cases are kept)"
         )
-    meta = dict(summary["fields"])
-    with np.load(arrays_path) as arrays:
-        data = {name: arrays[name] for name in _ARRAYS}
+    meta = summary if isinstance(summary, Mapping) else {}
+    vehicle, speed, posture = meta.get("vehicle"), meta.get("speed_kmh"), meta.get("posture")
+    words = ["pedcert impact --vehicle", vehicle if isinstance(vehicle, str) else "CATEGORY", "--speed-kmh"]
+    words.append(f"{speed:g}" if _is_number(speed) else "KMH")
+    if isinstance(posture, str) and ":" in posture:
+        words += ["--posture", posture]
+    elif isinstance(posture, str):
+        words += ["--posture-file", "POSTURE.json"]
+    words += ["[other options of the run]", "-o", str(folder)]
+    return f"rerun '{' '.join(words)}'"
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+#: Checks of the summary's ``fields`` by annotation of :class:`ImpactResult` (arrays come from run.npz).
+_FIELD_CHECKS: dict[str, tuple[str, Any]] = {
+    "str": ("a string", lambda v: isinstance(v, str)),
+    "float": ("a number", _is_number),
+    "float | None": ("a number or null", lambda v: v is None or _is_number(v)),
+    "int": ("an integer", lambda v: isinstance(v, int) and not isinstance(v, bool)),
+    "tuple[str, ...]": (
+        "a list of strings",
+        lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+    ),
+    "tuple[float, float] | None": (
+        "null or a list of two numbers",
+        lambda v: v is None or (isinstance(v, list) and len(v) == 2 and all(_is_number(x) for x in v)),
+    ),
+}
+
+
+def _array_shapes(meta: Mapping[str, Any], n: int) -> dict[str, tuple[int | None, ...]]:
+    """Return the expected shape of every run.npz array (None: any length)."""
+    s, r, e = len(meta["sensors"]), len(meta["regions"]), len(meta["energy_terms"])
+    shapes: dict[str, tuple[int | None, ...]] = {name: (n,) for name in _ARRAYS}
+    shapes |= {
+        "trajectories": (n, s, 3),
+        "region_force": (n, r),
+        "head_acceleration_components": (n, 3),
+        "energy": (n, e),
+        "outline": (None, 2),
+    }
+    return shapes
+
+
+def _folder_error(folder: Path, summary: Any, what: str) -> RunFolderError:
+    return RunFolderError(
+        f"{folder} is not a complete pedcert impact run folder of schema {RUN_SCHEMA}: {what}; "
+        f"{_rerun_hint(folder, summary)}"
+    )
+
+
+def read_summary(folder: str | os.PathLike[str]) -> dict[str, Any]:
+    """Return the ``summary.json`` of a run folder (edge units, :meth:`ImpactResult.summary` plus fields).
+
+    For readers that need only the figures (tables of a sweep): cheaper than :func:`load_run`.
+
+    Raises
+    ------
+    RunFolderError
+        The folder or its ``summary.json`` is missing, the file is not valid UTF-8 JSON, not a JSON object
+        or of another schema; the message names the folder, the problem and the command that rewrites it.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RunFolderError(
+            f"{folder} is not a pedcert impact run folder (no such folder): give the folder written by "
+            "'pedcert impact ... -o FOLDER' (or ImpactResult.save)"
+        )
+    path = folder / "summary.json"
+    if not path.is_file():
+        raise _folder_error(folder, None, "summary.json is missing")
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise _folder_error(folder, None, f"summary.json is not valid JSON ({error})") from None
+    except OSError as error:
+        raise _folder_error(folder, None, f"summary.json cannot be read ({error.strerror})") from None
+    if not isinstance(summary, dict):
+        raise _folder_error(
+            folder, None, f"summary.json holds a JSON {type(summary).__name__}, not an object"
+        )
+    if summary.get("schema") != RUN_SCHEMA:
+        raise _folder_error(
+            folder,
+            summary,
+            f"summary.json has schema {summary.get('schema')!r} (an older or another pedcert)",
+        )
+    return summary
+
+
+def load_run(folder: str | os.PathLike[str]) -> ImpactResult:
+    """Read a run folder written by :meth:`ImpactResult.save`.
+
+    Raises
+    ------
+    RunFolderError
+        (an :class:`~pedcert.impact.errors.ImpactInputError`) when the folder is missing, incomplete (no
+        ``summary.json`` or ``run.npz``, an array or a field missing), corrupt (ill-formed JSON, a damaged
+        archive, arrays of the wrong shape, fields of the wrong type) or written by another schema; the
+        message names the folder, the item and the command that rewrites the folder.
+    """
+    folder = Path(folder)
+    arrays_path = folder / "run.npz"
+    summary = read_summary(folder)
+
+    def fail(what: str) -> RunFolderError:
+        return _folder_error(folder, summary, what)
+
+    meta = summary.get("fields")
+    if not isinstance(meta, dict):
+        raise fail('summary.json has no "fields" object (the run\'s full-precision figures)')
+    meta = dict(meta)
+    expected = {f.name: f for f in fields(ImpactResult) if f.name not in _ARRAYS}
+    missing = [
+        name
+        for name, f in expected.items()
+        if name not in meta and f.default is MISSING and f.default_factory is MISSING
+    ]
+    if missing:
+        raise fail(f"summary.json fields lack {', '.join(repr(m) for m in missing)}")
+    unknown = sorted(set(meta) - set(expected))
+    if unknown:
+        raise fail(
+            f"summary.json fields hold unknown {', '.join(repr(u) for u in unknown)} (a newer pedcert?)"
+        )
+    for name, value in meta.items():
+        what, check = _FIELD_CHECKS[str(expected[name].type)]
+        if not check(value):
+            raise fail(f"summary.json field {name!r} = {value!r} is not {what}")
+    if not arrays_path.is_file():
+        raise fail("run.npz (the arrays) is missing")
+    if not zipfile.is_zipfile(arrays_path):
+        raise fail("run.npz is not a NumPy .npz archive (damaged or truncated)")
+    try:
+        with np.load(arrays_path, allow_pickle=False) as arrays:
+            absent = [name for name in _ARRAYS if name not in arrays.files]
+            if absent:
+                raise fail(f"run.npz lacks the array{'s' if len(absent) > 1 else ''} {', '.join(absent)}")
+            data = {name: np.asarray(arrays[name]) for name in _ARRAYS}
+    except RunFolderError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as error:
+        raise fail(f"run.npz is not a readable NumPy archive ({error})") from None
+    n = data["time"].shape[0] if data["time"].ndim == 1 else -1
+    for name, shape in _array_shapes(meta, n).items():
+        array = data[name]
+        ok = array.ndim == len(shape) and all(
+            e is None or e == a for e, a in zip(shape, array.shape, strict=True)
+        )
+        if not ok or not np.issubdtype(array.dtype, np.number):
+            wanted = "(" + ", ".join("M" if e is None else str(e) for e in shape) + ")"
+            raise fail(
+                f"run.npz array {name} has shape {array.shape} and dtype {array.dtype}, expected {wanted}"
+            )
     if meta.get("head_impact_point") is not None:
         meta["head_impact_point"] = tuple(meta["head_impact_point"])
     return ImpactResult(**meta, **data)

@@ -162,6 +162,135 @@ def test_run_folder_round_trip(full_run, tmp_path):
         load_run(tmp_path)
 
 
+@pytest.fixture(scope="module")
+def saved_run(full_run, tmp_path_factory):
+    """The full run's folder, written once (tests copy it before damaging it)."""
+    return full_run.save(tmp_path_factory.mktemp("saved") / "run")
+
+
+def _drop_array(folder, name):
+    with np.load(folder / "run.npz") as arrays:
+        data = {key: arrays[key] for key in arrays.files if key != name}
+    np.savez_compressed(folder / "run.npz", **data)
+
+
+def _edit_summary(folder, edit):
+    summary = json.loads((folder / "summary.json").read_text())
+    edit(summary)
+    (folder / "summary.json").write_text(json.dumps(summary))
+
+
+def _truncate_trajectories(folder):
+    with np.load(folder / "run.npz") as arrays:
+        data = {key: arrays[key] for key in arrays.files}
+    data["trajectories"] = data["trajectories"][:10]
+    np.savez_compressed(folder / "run.npz", **data)
+
+
+DAMAGED_RUN_FOLDERS = {
+    "older schema without head_acceleration_components": (
+        lambda f: _drop_array(f, "head_acceleration_components"),
+        "run.npz lacks the array head_acceleration_components",
+    ),
+    "summary.json missing": (lambda f: (f / "summary.json").unlink(), "summary.json is missing"),
+    "summary.json ill-formed": (
+        lambda f: (f / "summary.json").write_text("{ not json"),
+        "summary.json is not valid JSON",
+    ),
+    "summary.json not UTF-8": (
+        lambda f: (f / "summary.json").write_bytes(b'{"schema": "\xe9"}'),
+        "summary.json is not valid JSON",
+    ),
+    "summary.json a list": (
+        lambda f: (f / "summary.json").write_text("[1, 2]"),
+        "a JSON list, not an object",
+    ),
+    "other schema": (
+        lambda f: _edit_summary(f, lambda s: s.update(schema="pedcert.impact.run/0")),
+        "schema 'pedcert.impact.run/0'",
+    ),
+    "no fields": (lambda f: _edit_summary(f, lambda s: s.pop("fields")), 'no "fields" object'),
+    "a field missing": (
+        lambda f: _edit_summary(f, lambda s: s["fields"].pop("h_time_acceleration")),
+        "fields lack 'h_time_acceleration'",
+    ),
+    "an unknown field": (
+        lambda f: _edit_summary(f, lambda s: s["fields"].update(new_figure=1.0)),
+        "unknown 'new_figure'",
+    ),
+    "a field of the wrong type": (
+        lambda f: _edit_summary(f, lambda s: s["fields"].update(hct="abc")),
+        "field 'hct' = 'abc' is not a number or null",
+    ),
+    "run.npz missing": (lambda f: (f / "run.npz").unlink(), "run.npz (the arrays) is missing"),
+    "run.npz truncated": (
+        lambda f: (f / "run.npz").write_bytes((f / "run.npz").read_bytes()[:1000]),
+        "run.npz is not a NumPy .npz archive",
+    ),
+    "an array of the wrong shape": (
+        _truncate_trajectories,
+        "run.npz array trajectories has shape (10, 9, 3)",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(DAMAGED_RUN_FOLDERS))
+def test_damaged_run_folder_raises_an_input_error_naming_folder_item_and_fix(saved_run, tmp_path, case):
+    import shutil
+
+    from pedcert.impact.result import RunFolderError
+
+    damage, fragment = DAMAGED_RUN_FOLDERS[case]
+    folder = shutil.copytree(saved_run, tmp_path / "run")
+    damage(folder)
+    with pytest.raises(RunFolderError) as info:
+        load_run(folder)
+    message = str(info.value)
+    assert isinstance(info.value, InputError)
+    assert str(folder) in message and fragment in message, message
+    assert "pedcert impact --vehicle" in message and f"-o {folder}" in message, message
+    if "summary.json" not in case:
+        assert "--vehicle FC --speed-kmh 40 --posture THUMS:3" in message, message
+
+
+def test_damaged_case_folder_of_a_sweep_says_to_rerun_the_sweep(saved_run, tmp_path):
+    import shutil
+
+    case = shutil.copytree(saved_run, tmp_path / "matrix" / "cases" / "FC_40kmh")
+    (case / "case.json").write_text("{}")
+    _drop_array(case, "energy")
+    with pytest.raises(InputError, match="lacks the array energy") as info:
+        load_run(case)
+    assert f"delete {case} and rerun the command that wrote {tmp_path / 'matrix'}" in str(info.value)
+
+
+def test_compare_cli_on_damaged_inputs_prints_one_line_and_exits_2(saved_run, tmp_path, capsys):
+    import shutil
+
+    from pedcert import cli
+
+    run = shutil.copytree(saved_run, tmp_path / "no_summary")
+    (run / "summary.json").unlink()  # an incomplete run folder, not a folder of CSV files
+    binary = tmp_path / "fe.csv"
+    binary.write_bytes("# model: Müller\ntime_ms,HC_x_mm,HC_z_mm\n0,0,0\n".encode("latin-1"))
+    for other, fragment in ((run, "summary.json is missing"), (binary, "is not UTF-8 text")):
+        code = cli.main(["compare", str(saved_run), str(other), "-o", str(tmp_path / "cmp"), "--no-iso"])
+        err = capsys.readouterr().err
+        assert code == 2 and fragment in err and "Traceback" not in err, err
+
+
+def test_damaged_isomme_data_set_raises_an_input_error(full_run, tmp_path):
+    pytest.importorskip("pyisomme", reason="pyisomme is installed with pip --no-deps (see impact/isomme.py)")
+    from pedcert.impact.compare import read_response_isomme
+    from pedcert.impact.isomme import IsoMmeReadError, write_isomme
+
+    folder = write_isomme(full_run, tmp_path / "iso")
+    next((folder / "Channel").glob("*.001")).write_text("garbage\nxx\n")
+    with pytest.raises(IsoMmeReadError, match="cannot be read") as info:
+        read_response_isomme(folder)
+    assert str(folder) in str(info.value) and isinstance(info.value, InputError)
+
+
 def test_isomme_data_set_reads_back(full_run, tmp_path):
     pytest.importorskip("pyisomme", reason="pyisomme is installed with pip --no-deps (see impact/isomme.py)")
     from pedcert.impact import read_isomme, write_isomme
