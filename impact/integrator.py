@@ -450,6 +450,8 @@ def integrate(
     ke0 = None
     head_time = None
     margin = settings.max_probe_speed * dt + 1e-3
+    tangent_key: tuple = (None, None)
+    tangent_diag = np.zeros(nv)
     # Small dense linear algebra: BLAS threads only add overhead (and contend on shared machines).
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
@@ -502,7 +504,11 @@ def integrate(
             diag = np.zeros(nv)
             if terms is not None:
                 force = force + terms.torque - terms.damping_torque
-                diag = dt * terms.damping + dt * dt * terms.stiffness
+                if terms.damping is not tangent_key[0] or terms.stiffness is not tangent_key[1]:
+                    # The tangent arrays are shared (read-only) while no joint is in a stop: reuse.
+                    tangent_key = (terms.damping, terms.stiffness)
+                    tangent_diag = dt * terms.damping + dt * dt * terms.stiffness
+                diag = tangent_diag
             tau_foam = np.zeros(nv)
             foam_forces = np.zeros((n_regions, 2))
             head_touch = None

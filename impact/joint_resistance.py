@@ -204,12 +204,9 @@ class BoundJointResistance:
         law = self.law
         qj, vj = q[self.iq], v[self.iv]
         dq = qj - self.q0
-        over = np.maximum(qj - self.upper, 0.0)
-        under = np.maximum(self.lower - qj, 0.0)
-        excursion = over - under  # signed: positive past the upper limit
         torque = np.zeros(self.nv)
         damping_torque = np.zeros(self.nv)
-        if not excursion.any():
+        if not ((qj > self.upper).any() or (qj < self.lower).any()):
             # No joint in a stop (the usual case): the stop terms vanish; the same arithmetic without them.
             damping_part = -self.c * vj
             torque[self.iv] = -self.k * dq + damping_part
@@ -217,6 +214,9 @@ class BoundJointResistance:
             energy = 0.5 * float(self.k @ (dq * dq))
             stiffness, damping = self._free_tangent
             return JointTerms(torque, stiffness, damping, energy, damping_torque)
+        over = np.maximum(qj - self.upper, 0.0)
+        under = np.maximum(self.lower - qj, 0.0)
+        excursion = over - under  # signed: positive past the upper limit
         e = np.abs(excursion)
         ks, er = law.stop_stiffness, law.stop_reference
         in_stop = e > 0
