@@ -445,7 +445,7 @@ def integrate(
     region_offset_list = region_offset.tolist()
     jacobian_stack = np.zeros((len(probes.frame_ids), 6, nv))
     warm: dict[tuple[int, int], np.ndarray] = {}
-    works = np.zeros(4)  # foam, contact normal, friction, damping
+    works = [0.0, 0.0, 0.0, 0.0]  # foam, contact normal, friction, damping (Python floats)
     e0 = None
     ke0 = None
     head_time = None
@@ -469,15 +469,15 @@ def integrate(
                 e0 = kinetic + potential + spring
                 ke0 = kinetic
             total = kinetic + potential + spring
-            error = total - e0 - float(np.sum(works))
+            error = total - e0 - sum(works)
             rec_energy[k] = (kinetic, potential, spring, *works, error)
             rec_q[k] = q
             rec_v[k] = v
             rec_xv[k] = q[iq_vehicle]
             rec_vv[k] = v[iv_vehicle]
             rec_sensors[k] = placements[sensor_slot, :3, 3]
-            # A finite sum means a finite state (NaN and inf propagate); only then is the full test needed.
-            if not math.isfinite(q.sum() + v.sum()) and not (np.isfinite(q).all() and np.isfinite(v).all()):
+            # A finite q.q + v.v means a finite state (NaN and inf propagate); else the full test decides.
+            if not math.isfinite(q @ q + v @ v) and not (np.isfinite(q).all() and np.isfinite(v).all()):
                 bad = int(np.flatnonzero(~np.isfinite(v))[0]) if not np.all(np.isfinite(v)) else -1
                 raise SimulationUnstableError(
                     f"simulation went unstable at t = {t * 1e3:.2f} ms: non-finite state "

@@ -206,7 +206,7 @@ class BoundJointResistance:
         dq = qj - self.q0
         torque = np.zeros(self.nv)
         damping_torque = np.zeros(self.nv)
-        if not ((qj > self.upper).any() or (qj < self.lower).any()):
+        if not (np.count_nonzero(qj > self.upper) or np.count_nonzero(qj < self.lower)):
             # No joint in a stop (the usual case): the stop terms vanish; the same arithmetic without them.
             damping_part = -self.c * vj
             torque[self.iv] = -self.k * dq + damping_part
