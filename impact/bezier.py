@@ -196,7 +196,7 @@ class BezierProfile:
         rx, rz = px - cx, pz - cz
         s = np.minimum(np.maximum(rx * ex + rz * ez, 0.0), el)
         dx, dz = rx - s * ex, rz - s * ez
-        kc = np.argmin(dx * dx + dz * dz, axis=1)
+        kc = (dx * dx + dz * dz).argmin(axis=1)
         cand = self._candidates[kc]
         chord = self._chords[cand]  # (P, candidates, 5)
         ax, az, fx, fz, length = (chord[..., i] for i in range(5))
@@ -204,7 +204,7 @@ class BezierProfile:
         s = np.minimum(np.maximum(rx * fx + rz * fz, 0.0), length)
         dx, dz = rx - s * fx, rz - s * fz
         d2 = dx * dx + dz * dz
-        j = np.argmin(d2, axis=1)
+        j = d2.argmin(axis=1)
         rows = np.arange(len(p))
         k = cand[rows, j]
         sk = s[rows, j]

@@ -520,7 +520,7 @@ def integrate(
                 pz = points[:, 2]
                 bottom = pz - radius
                 # Ground: normal +z, tangents x and y.
-                gi = np.flatnonzero(bottom < margin)
+                gi = (bottom < margin).nonzero()[0]
                 ng = len(gi)
                 # Vehicle (broad phase: ahead of the front's leading x, under its height bound, within
                 # its width; then the exact distance to the profile).
@@ -530,7 +530,7 @@ def integrate(
                     & (bottom < height_bound(rel_x) + margin)
                     & (np.abs(points[:, 1]) <= vehicle.half_width)
                 )
-                idx = np.flatnonzero(near)
+                idx = near.nonzero()[0]
                 hits = ()
                 if len(idx):
                     dist = vehicle.distance(np.column_stack([rel_x[idx], pz[idx]]))
@@ -539,7 +539,7 @@ def integrate(
                     at_start = (dist.arclength <= 1e-9) & (pz[idx] < first_knot[1])
                     at_end = dist.arclength >= profile_length - 1e-9
                     clearance = np.where(at_start | at_end, np.abs(dist.distance) - r_idx, clearance)
-                    hit = np.flatnonzero(clearance < margin)
+                    hit = (clearance < margin).nonzero()[0]
                     if len(hit):
                         vi, gap = idx[hit], clearance[hit]
                         hits = (
@@ -548,9 +548,9 @@ def integrate(
                             segment_region[dist.segment[hit]].tolist(),
                             dist.normal[hit].tolist(),
                         )
-                        heads = np.flatnonzero(head_probes[vi])
+                        heads = head_probes[vi].nonzero()[0]
                         if len(heads):
-                            head_touch = dist.closest[hit[heads[np.argmin(gap[heads])]]]
+                            head_touch = dist.closest[hit[heads[gap[heads].argmin()]]]
                 if ng or hits:
                     found = _find_contacts(
                         gi.tolist(),
