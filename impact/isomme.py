@@ -30,10 +30,12 @@ and :data:`HEAD_FORCE_CHANNEL`.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -184,6 +186,13 @@ def channel_codes(result: Any) -> dict[str, tuple[np.ndarray, str]]:
     return channels
 
 
+@contextlib.contextmanager
+def _quiet_progress() -> Iterator[None]:
+    """Keep pyisomme's per-channel tqdm progress bars (written to stderr) out of pedcert's output."""
+    with contextlib.redirect_stderr(io.StringIO()):
+        yield
+
+
 def write_isomme(result: Any, folder: str | os.PathLike[str], test_number: str = "PEDCERT") -> Path:
     """Write the ISO-MME data set of ``result`` (:class:`~pedcert.impact.result.ImpactResult`) to ``folder``.
 
@@ -219,7 +228,8 @@ def write_isomme(result: Any, folder: str | os.PathLike[str], test_number: str =
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder.parent))
     try:
-        iso.write(tmp / "data")
+        with _quiet_progress():
+            iso.write(tmp / "data")
         old = None
         if folder.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".old", dir=folder.parent))
@@ -247,7 +257,8 @@ def read_isomme(folder: str | os.PathLike[str]) -> dict[str, tuple[np.ndarray, n
 
     folder = Path(folder)
     try:
-        iso = pyisomme.Isomme().read(folder)
+        with _quiet_progress():
+            iso = pyisomme.Isomme().read(folder)
         out = {}
         for channel in iso.channels:
             data = channel.data

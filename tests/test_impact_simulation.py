@@ -291,12 +291,13 @@ def test_damaged_isomme_data_set_raises_an_input_error(full_run, tmp_path):
     assert str(folder) in str(info.value) and isinstance(info.value, InputError)
 
 
-def test_isomme_data_set_reads_back(full_run, tmp_path):
+def test_isomme_data_set_reads_back(full_run, tmp_path, capsys):
     pytest.importorskip("pyisomme", reason="pyisomme is installed with pip --no-deps (see impact/isomme.py)")
     from pedcert.impact import read_isomme, write_isomme
 
     write_isomme(full_run, tmp_path / "iso")
     channels = read_isomme(tmp_path / "iso")
+    assert capsys.readouterr().err == "", "pyisomme's progress bars leaked into pedcert's output"
     t, hc_x, unit = channels["D0HEADCG00VHDSX0"]
     np.testing.assert_allclose(t, full_run.time, atol=1e-9)
     np.testing.assert_allclose(hc_x, full_run.sensor("HC")[:, 0], atol=1e-5)
