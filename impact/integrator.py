@@ -317,12 +317,12 @@ def _find_contacts(
 
 
 def _jacobian(
-    contacts: _Contacts, model, data, probes, frame_index, origins, iv_vehicle: int, directions, stack
+    contacts: _Contacts, model, data, probes, frame_index, origins, iv_vehicle: int, stack
 ) -> np.ndarray:
     """Contact-frame Jacobian rows (n, t1, t2 per contact) of the relative velocity, shape (3C, nv).
 
     ``frame_index`` is the probes' frame slots (a list), ``origins`` the frames' origins (lists),
-    ``directions`` the contacts' (C, 3, 3) directions, ``stack`` a (F, 6, nv) buffer for frame Jacobians.
+    ``stack`` a (F, 6, nv) buffer for frame Jacobians.
     """
     slots = [frame_index[i] for i in contacts.probe]
     for f in set(slots):
@@ -341,7 +341,7 @@ def _jacobian(
     rows = np.einsum("cdk,ckv->cdv", np.array(weights), stack[slots])
     ng = contacts.n_ground
     if ng < len(slots):  # relative to the vehicle (+x)
-        rows[ng:, :, iv_vehicle] -= directions[ng:, :, 0]
+        rows[ng:, :, iv_vehicle] -= [[axis[0] for axis in axes] for axes in contacts.directions[ng:]]
     return rows.reshape(-1, model.nv)
 
 
@@ -510,7 +510,7 @@ def integrate(
                     tangent_diag = dt * terms.damping + dt * dt * terms.stiffness
                 diag = tangent_diag
             tau_foam = np.zeros(nv)
-            foam_forces = np.zeros((n_regions, 2))
+            foam_forces = None  # per region (x, z) [N] of the foam, Python floats
             head_touch = None
             contacts = None
             if settings.contacts:
@@ -569,7 +569,6 @@ def integrate(
                     )
                     if found.probe:
                         contacts = found
-                        directions = np.array(contacts.directions)  # (C, 3, 3): normal, tangent 1, tangent 2
                         jac = _jacobian(
                             contacts,
                             model,
@@ -578,7 +577,6 @@ def integrate(
                             frame_index,
                             pos.tolist(),
                             iv_vehicle,
-                            directions,
                             jacobian_stack,
                         )
                         if contacts.foam is not None:
@@ -586,10 +584,13 @@ def integrate(
                             fn = np.array(contacts.normal_force[f0:f1])
                             tau_foam = jac[3 * f0 : 3 * f1 : 3].T @ fn
                             head_sum = None
+                            foam_forces = [[0.0, 0.0] for _ in range(n_regions)]
                             for c in range(f0, f1):
                                 (nx, _, nz), force_n = contacts.directions[c][0], contacts.normal_force[c]
                                 fx, fz = nx * force_n, nz * force_n
-                                foam_forces[contacts.region[c]] += (fx, fz)
+                                acc = foam_forces[contacts.region[c]]
+                                acc[0] += fx
+                                acc[1] += fz
                                 if head_list[contacts.probe[c]]:
                                     head_sum = (
                                         [fx, fz] if head_sum is None else [head_sum[0] + fx, head_sum[1] + fz]
@@ -662,10 +663,15 @@ def integrate(
                         head_sum = [fx, fz] if head_sum is None else [head_sum[0] + fx, head_sum[1] + fz]
                 if ground_sum is not None:
                     rec_ground[k] += ground_sum
+                if foam_forces is not None:
+                    region_sum = [
+                        [a[0] + b[0], a[1] + b[1]] for a, b in zip(region_sum, foam_forces, strict=True)
+                    ]
                 rec_region[k] = region_sum
                 if head_sum is not None:
                     rec_head[k] += head_sum
-            rec_region[k] += foam_forces
+            elif foam_forces is not None:
+                rec_region[k] = foam_forces
             if head_touch is not None:
                 point = head_touch
                 head_frame = system.sensor_frames["HC"]
