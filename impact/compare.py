@@ -45,7 +45,8 @@ from typing import Any
 
 import numpy as np
 
-from pedcert.impact.hct import HctEstimate, TimeHistoryError, check_signal, hct_from_time_histories
+from pedcert.impact.errors import ComparisonInputError
+from pedcert.impact.hct import HctEstimate, check_signal, hct_from_time_histories
 
 __all__ = [
     "ISO_SAMPLE_TIME",
@@ -78,11 +79,6 @@ SAE_J2868_CORRIDOR = 0.15
 ISO_SAMPLE_TIME = 1e-4
 G0 = 9.80665  # standard gravity [m/s^2]
 
-
-#: The error of invalid comparison inputs (imported files, mismatching signals):
-#: :class:`pedcert.impact.hct.TimeHistoryError` (an :class:`~pedcert.impact.errors.ImpactInputError`), under
-#: the name this module has always used, so that the HCT definition raises it too.
-ComparisonInputError = TimeHistoryError
 
 # ----------------------------------------------------------------------------------------------------------
 # Responses and their import

@@ -4,11 +4,23 @@ from __future__ import annotations
 
 from pedcert.errors import InputError, SolverError
 
-__all__ = ["ImpactInputError", "SimulationUnstableError"]
+__all__ = ["ComparisonInputError", "ImpactInputError", "SimulationUnstableError"]
 
 
 class ImpactInputError(InputError):
     """An impact input (vehicle file, category, speed, time step, option) is invalid."""
+
+
+class ComparisonInputError(ImpactInputError):
+    """A comparison input (imported FE result, source folder, signals) is invalid; the message says the fix.
+
+    Raised for an imported CSV or ISO-MME file that cannot be read, a folder that is none of the sources
+    ``pedcert compare`` reads, or signals that do not match.
+
+    :class:`pedcert.impact.hct.TimeHistoryError` (invalid time histories given to the HCT definition)
+    derives from it, so ``except ComparisonInputError`` also catches what the HCT definition raises on
+    imported data.
+    """
 
 
 class SimulationUnstableError(SolverError):

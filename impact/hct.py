@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from pedcert.impact.errors import ImpactInputError
+from pedcert.impact.errors import ComparisonInputError
 
 __all__ = [
     "CONTACT_TOLERANCE",
@@ -75,10 +75,10 @@ CONTACT_TOLERANCE = 1e-3
 H_DEFINITIONS = ("auto", "head_acceleration", "head_contact_force")
 
 
-class TimeHistoryError(ImpactInputError):
+class TimeHistoryError(ComparisonInputError):
     """Invalid time histories (imported file, mismatching or non-finite signals); the message says the fix.
 
-    :class:`pedcert.impact.compare.ComparisonInputError` is this class.
+    A :class:`pedcert.impact.errors.ComparisonInputError` (the comparison reads imported time histories).
     """
 
 

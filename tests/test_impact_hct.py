@@ -15,7 +15,7 @@ DT = 2e-4  # pedcert's default integrator step [s]
 def test_compare_uses_the_same_definition_and_error():
     assert compare.hct_from_time_histories is hct.hct_from_time_histories
     assert compare.HctEstimate is HctEstimate
-    assert compare.ComparisonInputError is TimeHistoryError
+    assert issubclass(TimeHistoryError, compare.ComparisonInputError)
     assert issubclass(TimeHistoryError, InputError)
 
 
