@@ -331,14 +331,15 @@ def _jacobian(
         )
     # Velocity of the contact point: v_o + w x r, so d . v = d . v_o + (r x d) . w for a direction d:
     # one 6-vector (d, r x d) per direction contracts the frame Jacobian (C, 6, nv) directly.
-    weights = []
+    weights: list[float] = []  # flat (C, 3, 6): a flat list converts to an array far faster than nested ones
     for (px, py, pz), slot, axes in zip(contacts.point, slots, contacts.directions, strict=True):
         ox, oy, oz = origins[slot]
         rx, ry, rz = px - ox, py - oy, pz - oz
-        weights.append(
-            [(dx, dy, dz, ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx) for dx, dy, dz in axes]
-        )
-    rows = np.einsum("cdk,ckv->cdv", np.array(weights), stack[slots])
+        for dx, dy, dz in axes:
+            weights += (dx, dy, dz, ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx)
+    n = len(slots)
+    weights_array = np.fromiter(weights, float, 18 * n).reshape(n, 3, 6)
+    rows = np.einsum("cdk,ckv->cdv", weights_array, stack[slots])
     ng = contacts.n_ground
     if ng < len(slots):  # relative to the vehicle (+x)
         rows[ng:, :, iv_vehicle] -= [[axis[0] for axis in axes] for axes in contacts.directions[ng:]]
