@@ -22,12 +22,19 @@ whatever happens (Ctrl-C, a killed process, a full disk). Running the same sweep
 folder exists with the same params (resume); failed cases are run again. A case function that raises is
 recorded with its error and traceback and the other cases go on; :meth:`SweepResult.summary` lists the
 failures.
+
+A *damaged* case folder (its ``case.json`` missing, not valid JSON or without its params, or its saved
+result rejected by the sweep's ``check``, e.g. a truncated ``summary.json`` after a bad copy) is treated like
+a failed case: it is not finished, so it is computed again and replaced, with a :class:`DamagedCaseWarning`
+and a ``RECOMPUTED`` line in :meth:`SweepResult.summary` that says what was wrong. Only a whole folder
+computed with *other* params stops the sweep (``mismatch="error"``): replacing it would lose a valid result.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import dataclasses
 import json
 import os
 import re
@@ -36,6 +43,7 @@ import socket
 import tempfile
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +55,7 @@ from pedcert.errors import InputError, SolverError
 __all__ = [
     "Case",
     "CaseOutcome",
+    "DamagedCaseWarning",
     "SweepError",
     "SweepInputError",
     "SweepResult",
@@ -64,6 +73,10 @@ RESULT_FILE = "result.json"
 
 class SweepInputError(InputError):
     """A sweep was set up wrongly: bad case key, clashing output folder, unreachable scheduler."""
+
+
+class DamagedCaseWarning(UserWarning):
+    """A finished case folder was damaged and is computed again; the message names it and what was wrong."""
 
 
 class SweepError(SolverError):
@@ -123,6 +136,8 @@ class CaseOutcome:
         Wall time of the case function on its worker [s] (for a resumed case: as recorded then).
     error : str | None
         ``"ExceptionType: message"`` of a failed case.
+    note : str | None
+        Why a case was computed again although its folder existed (the folder was damaged), else None.
     """
 
     key: str
@@ -130,6 +145,7 @@ class CaseOutcome:
     folder: Path | None
     elapsed: float
     error: str | None = None
+    note: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -190,6 +206,9 @@ class SweepResult:
             f"{len(self.failures)} failed in {self.wall_time:.1f} s on {self.executor}; "
             f"case folders in {self.out_dir / 'cases'}"
         ]
+        for outcome in self.outcomes:
+            if outcome.note:
+                lines.append(f"  RECOMPUTED {outcome.key}: {outcome.note}")
         for failure in self.failures:
             lines.append(f"  FAILED {failure.key}: {failure.error}")
         if self.failures:
@@ -318,23 +337,44 @@ def _short(value: Any, width: int = 40) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
-def _finished(case_dir: Path, case: Case, mismatch: str) -> dict[str, Any] | None:
-    """Read the record of a finished case folder (None if absent or to be recomputed)."""
+def _finished(
+    case_dir: Path, case: Case, mismatch: str, check: Callable[[Path], str | None] | None
+) -> tuple[dict[str, Any] | None, str | None]:
+    """Read the record of a finished case folder.
+
+    Returns ``(record, None)`` for a whole folder to resume, ``(None, None)`` for none (or one to recompute
+    because of other params), ``(None, what is wrong)`` for a damaged folder, which is computed again.
+    """
     record_path = case_dir / CASE_FILE
+    if not case_dir.exists():
+        return None, None
     if not record_path.is_file():
-        return None
-    record = json.loads(record_path.read_text(encoding="utf-8"))
-    old, new = dict(record.get("params", {})), dict(case.params)
-    if _normalise(old) == _normalise(new):
-        return record
-    if mismatch == "recompute":
-        return None
-    changed = sorted(k for k in old.keys() | new.keys() if json.dumps(old.get(k)) != json.dumps(new.get(k)))
-    details = "; ".join(f"{k}: {_short(old.get(k))} then, {_short(new.get(k))} now" for k in changed[:4])
-    raise SweepInputError(
-        f"{case_dir} holds case {case.key!r} computed with other settings ({details}): write to another "
-        f"output folder (-o) or delete {case_dir} to recompute it"
-    )
+        return None, f"{case_dir} has no {CASE_FILE} (an incomplete copy?)"
+    try:
+        record = json.loads(record_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        return None, f"{record_path} is not valid JSON ({error})"
+    except OSError as error:
+        return None, f"{record_path} cannot be read ({error.strerror})"
+    if not isinstance(record, dict) or not isinstance(record.get("params"), dict):
+        return None, f'{record_path} holds no "params" object'
+    old, new = dict(record["params"]), dict(case.params)
+    if _normalise(old) != _normalise(new):
+        if mismatch == "recompute":
+            return None, None
+        changed = sorted(
+            k for k in old.keys() | new.keys() if json.dumps(old.get(k)) != json.dumps(new.get(k))
+        )
+        details = "; ".join(f"{k}: {_short(old.get(k))} then, {_short(new.get(k))} now" for k in changed[:4])
+        raise SweepInputError(
+            f"{case_dir} holds case {case.key!r} computed with other settings ({details}): write to another "
+            f"output folder (-o) or delete {case_dir} to recompute it"
+        )
+    if check is not None:
+        damage = check(case_dir)
+        if damage:
+            return None, f"{case_dir}: {damage}"
+    return record, None
 
 
 def _store(
@@ -399,6 +439,7 @@ def run_sweep(
     progress: bool = True,
     description: str = "cases",
     mismatch: str = "error",
+    check: Callable[[Path], str | None] | None = None,
 ) -> SweepResult:
     """Run ``function(case.params)`` for every case not finished yet, saving each result as it completes.
 
@@ -425,6 +466,10 @@ def run_sweep(
     mismatch : str
         What to do with a finished case folder whose params differ from the case's: ``"error"`` (default,
         :class:`SweepInputError` naming the differences) or ``"recompute"`` (replace it).
+    check : callable | None
+        ``check(folder) -> str | None`` tells whether the saved result of a finished case is whole (None) or
+        damaged (what is wrong, one line); a damaged case is computed again (see the module docstring).
+        Keep it cheap: it runs on every finished case of every rerun.
 
     Returns
     -------
@@ -447,8 +492,12 @@ def run_sweep(
 
     outcomes: dict[str, CaseOutcome] = {}
     pending: list[Case] = []
+    notes: dict[str, str] = {}
     for case in cases:
-        record = _finished(cases_dir / case.key, case, mismatch)
+        record, damage = _finished(cases_dir / case.key, case, mismatch, check)
+        if damage is not None:
+            notes[case.key] = f"its folder was damaged ({' '.join(damage.split())}); computed again"
+            warnings.warn(f"case {case.key}: {notes[case.key]}", DamagedCaseWarning, stacklevel=2)
         if record is None:
             pending.append(case)
         else:
@@ -462,12 +511,14 @@ def run_sweep(
         described = _describe(executor) if executor is not None else "no executor (all cases resumed)"
         if pending:
             outcomes.update(_execute(function, pending, cases_dir, executor, save, progress, description))
+    for key, note in notes.items():
+        outcomes[key] = dataclasses.replace(outcomes[key], note=note)
     result = SweepResult(out, tuple(outcomes[k] for k in keys), time.perf_counter() - start, described)
     summary = {
         "executor": result.executor,
         "wall_time_s": result.wall_time,
         "cases": [
-            {"key": o.key, "status": o.status, "elapsed_s": o.elapsed, "error": o.error}
+            {"key": o.key, "status": o.status, "elapsed_s": o.elapsed, "error": o.error, "note": o.note}
             for o in result.outcomes
         ],
     }

@@ -17,6 +17,7 @@ import pytest
 
 from pedcert.impact.sweep import (
     Case,
+    DamagedCaseWarning,
     SweepError,
     SweepInputError,
     load_json_result,
@@ -265,3 +266,48 @@ def test_ctrl_c_stops_the_local_pool_at_once_and_keeps_finished_cases(tmp_path):
     assert code == 130
     assert elapsed < 10, f"interrupted sweep took {elapsed:.1f} s to stop; the running cases sleep 30 s"
     assert sorted(p.name for p in (out / "cases").iterdir() if not p.name.startswith(".")) == ["quick"]
+
+
+@pytest.mark.parametrize(
+    ("damage", "what"),
+    [
+        (lambda d: (d / "case.json").write_text('{"key": "k150", "par'), "is not valid JSON"),
+        (lambda d: (d / "case.json").write_bytes(b"\xff\xfe\x00"), "is not valid JSON"),
+        (lambda d: (d / "case.json").write_text("[1, 2]"), 'holds no "params" object'),
+        (lambda d: (d / "case.json").write_text('{"key": "k150"}'), 'holds no "params" object'),
+        (lambda d: (d / "case.json").unlink(), "has no case.json"),
+    ],
+)
+def test_a_damaged_case_folder_is_computed_again_with_a_warning(tmp_path, damage, what):
+    cases = _cases(3)
+    with cf.ThreadPoolExecutor(1) as pool:
+        run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False)
+        damage(tmp_path / "cases" / "k150")
+        with pytest.warns(DamagedCaseWarning, match=f"case k150: its folder was damaged .*{what}"):
+            again = run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False)
+    assert [o.status for o in again.outcomes] == ["resumed", "done", "resumed"]
+    assert again.outcomes[1].note.endswith("computed again") and what in again.outcomes[1].note
+    assert "RECOMPUTED k150: its folder was damaged" in again.summary()
+    record = json.loads((tmp_path / "cases" / "k150" / "case.json").read_text())
+    assert record["params"] == dict(cases[1].params), "the damaged folder is replaced by a whole one"
+    assert load_json_result(tmp_path / "cases" / "k150")["peak"] == oscillator_case(cases[1].params)["peak"]
+    assert json.loads((tmp_path / "sweep.json").read_text())["cases"][1]["note"] == again.outcomes[1].note
+
+
+def test_the_check_callback_sends_a_damaged_result_back_to_the_workers(tmp_path):
+    def check(folder):
+        try:
+            load_json_result(folder)
+        except ValueError:
+            return "result.json cannot be read back"
+        return None
+
+    cases = _cases(2)
+    with cf.ThreadPoolExecutor(1) as pool:
+        run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False, check=check)
+        (tmp_path / "cases" / "k100" / "result.json").write_text("{trunc")
+        with pytest.warns(DamagedCaseWarning, match="result.json cannot be read back"):
+            again = run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False, check=check)
+        assert [o.status for o in again.outcomes] == ["done", "resumed"]
+        third = run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False, check=check)
+    assert [o.status for o in third.outcomes] == ["resumed", "resumed"] and not third.outcomes[0].note
