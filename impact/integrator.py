@@ -426,8 +426,6 @@ def integrate(
 
     # Records.
     rec_sensors = np.zeros((n_steps, len(sensor_ids), 3))
-    rec_xv = np.zeros(n_steps)
-    rec_vv = np.zeros(n_steps)
     rec_region = np.zeros((n_steps, n_regions, 2))
     rec_head = np.zeros((n_steps, 2))
     rec_head_contact = np.full((n_steps, 4), np.nan)
@@ -474,8 +472,6 @@ def integrate(
             rec_energy[k] = (kinetic, potential, spring, *works, error)
             rec_q[k] = q
             rec_v[k] = v
-            rec_xv[k] = q[iq_vehicle]
-            rec_vv[k] = v[iv_vehicle]
             rec_sensors[k] = placements[sensor_slot, :3, 3]
             # A finite q.q + v.v means a finite state (NaN and inf propagate); else the full test decides.
             if not math.isfinite(q @ q + v @ v) and not (np.isfinite(q).all() and np.isfinite(v).all()):
@@ -689,8 +685,8 @@ def integrate(
         time=np.arange(n_steps) * dt,
         sensors=rec_sensors[sl],
         sensor_names=sensor_names,
-        x_vehicle=rec_xv[sl],
-        v_vehicle=rec_vv[sl],
+        x_vehicle=rec_q[sl, iq_vehicle].copy(),
+        v_vehicle=rec_v[sl, iv_vehicle].copy(),
         region_force=rec_region[sl],
         region_names=region_names,
         head_force=rec_head[sl],

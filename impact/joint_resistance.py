@@ -208,8 +208,9 @@ class BoundJointResistance:
         damping_torque = np.zeros(self.nv)
         if not (np.count_nonzero(qj > self.upper) or np.count_nonzero(qj < self.lower)):
             # No joint in a stop (the usual case): the stop terms vanish; the same arithmetic without them.
-            damping_part = -self.c * vj
-            torque[self.iv] = -self.k * dq + damping_part
+            neg_k, neg_c = self._negated
+            damping_part = neg_c * vj
+            torque[self.iv] = neg_k * dq + damping_part
             damping_torque[self.iv] = damping_part
             energy = 0.5 * float(self.k @ (dq * dq))
             stiffness, damping = self._free_tangent
@@ -233,6 +234,11 @@ class BoundJointResistance:
         damping[self.iv] = self.c + c_stop
         damping_torque[self.iv] = damping_part
         return JointTerms(torque, stiffness, damping, energy, damping_torque)
+
+    @cached_property
+    def _negated(self) -> tuple[np.ndarray, np.ndarray]:
+        """``-k`` and ``-c`` (computed once)."""
+        return -self.k, -self.c
 
     @cached_property
     def _free_tangent(self) -> tuple[np.ndarray, np.ndarray]:
