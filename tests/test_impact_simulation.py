@@ -280,7 +280,6 @@ def test_compare_cli_on_damaged_inputs_prints_one_line_and_exits_2(saved_run, tm
 
 
 def test_damaged_isomme_data_set_raises_an_input_error(full_run, tmp_path):
-    pytest.importorskip("pyisomme", reason="pyisomme is installed with pip --no-deps (see impact/isomme.py)")
     from pedcert.impact.compare import read_response_isomme
     from pedcert.impact.isomme import IsoMmeReadError, write_isomme
 
@@ -292,7 +291,6 @@ def test_damaged_isomme_data_set_raises_an_input_error(full_run, tmp_path):
 
 
 def test_isomme_data_set_reads_back(full_run, tmp_path, capsys):
-    pytest.importorskip("pyisomme", reason="pyisomme is installed with pip --no-deps (see impact/isomme.py)")
     from pedcert.impact import read_isomme, write_isomme
 
     write_isomme(full_run, tmp_path / "iso")
