@@ -21,6 +21,7 @@ import math
 import os
 import re
 import tempfile
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from pedcert.atomic import atomic_path, write_text
+from pedcert.errors import PedcertError
 from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.sweep import Case, SweepResult, run_sweep
 
@@ -40,6 +42,7 @@ __all__ = [
     "MatrixRow",
     "PostureSpec",
     "case_key",
+    "check_run_folder",
     "impact_case",
     "impact_case_params",
     "load_matrix",
@@ -105,10 +108,42 @@ class PostureSpec:
     @classmethod
     def from_file(cls, path: str | os.PathLike[str]) -> PostureSpec:
         """Use a posture saved with ``PostureResult.save_json`` (``pedcert posture -o``)."""
+        from pedcert.posture.result import load_posture
+
         path = Path(path)
+        if path.is_dir():
+            raise ImpactInputError(
+                f"posture file {path} is a folder: give the JSON file written by 'pedcert posture -o'"
+            )
         if not path.is_file():
             raise ImpactInputError(f"posture file {path} does not exist: write one with 'pedcert posture'")
-        return cls("file", 0, posture_json=path.read_text(encoding="utf-8"))
+        try:
+            text = path.read_text(encoding="utf-8")
+            content = json.loads(text)
+        except (UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise ImpactInputError(
+                f"posture file {path} is not valid JSON ({error}): give the file written by "
+                "'pedcert posture -o' (PostureResult.save_json)"
+            ) from None
+        except OSError as error:
+            raise ImpactInputError(
+                f"posture file {path} cannot be read ({error.strerror}): check its permissions"
+            ) from None
+        if not isinstance(content, dict):
+            raise ImpactInputError(
+                f"posture file {path} holds a JSON {type(content).__name__}, not a posture object: give the "
+                "file written by 'pedcert posture -o' (PostureResult.save_json)"
+            )
+        try:
+            load_posture(path)  # the posture's own checks (format, model, configuration), naming the file
+        except PedcertError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError) as error:
+            raise ImpactInputError(
+                f"posture file {path} is not a readable pedcert posture ({type(error).__name__}: {error}): "
+                "write it again with 'pedcert posture -o'"
+            ) from None
+        return cls("file", 0, posture_json=text)
 
     @classmethod
     def from_result(cls, posture: Any) -> PostureSpec:
@@ -121,6 +156,16 @@ class PostureSpec:
         model = getattr(targets, "model", "solved")
         posture_id = getattr(targets, "posture_id", None) or 0
         return cls(model, int(posture_id), posture_json=text)
+
+    def validate(self) -> PostureSpec:
+        """Check in this process that a table row exists (not on every worker case by case); return self."""
+        if self.posture_json is None:
+            from pedcert.posture.targets import posture_targets
+
+            targets = posture_targets(self.model, self.posture_id)
+            if self.overrides:
+                targets.with_values(**self.overrides)
+        return self
 
     @property
     def label(self) -> str:
@@ -204,6 +249,32 @@ class CaseSettings:
                 raise ImpactInputError(f"vehicle file {path} does not exist: give a TOML file of GV profiles")
             object.__setattr__(self, "vehicle_file", str(path.resolve()))
         object.__setattr__(self, "options", dict(self.options))
+        check_options(self.options)
+
+
+#: Keywords of :func:`pedcert.impact.simulate` that the case settings set themselves (not options).
+_SET_BY_CASE = ("friction", "ground_friction", "t_end", "dt", "posture_label", "joint_resistance")
+
+
+def check_options(names: Sequence[str] | Mapping[str, Any], where: str = "option") -> None:
+    """Raise :class:`ImpactInputError` unless every name is a keyword option of ``simulate``."""
+    if not names:
+        return
+    import inspect
+
+    from pedcert.impact.simulation import simulate
+
+    allowed = [
+        n
+        for n, p in inspect.signature(simulate).parameters.items()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY and n not in _SET_BY_CASE
+    ]
+    unknown = [n for n in names if n not in allowed]
+    if unknown:
+        raise ImpactInputError(
+            f"{where} {unknown[0]!r} is not a keyword of pedcert.impact.simulate that a case may set: use "
+            f"one of {allowed} (friction, ground friction, t_end and dt have their own options)"
+        )
 
 
 def impact_case_params(
@@ -218,6 +289,8 @@ def impact_case_params(
             f"vehicle {vehicle!r} is not an embedded category {list(VEHICLES)}: pick one, or pass "
             "--vehicle-file"
         )
+    if settings.vehicle_file is not None:
+        _vehicle(vehicle, settings.vehicle_file)  # a bad file is one error now, not a failure per case
     return {
         "vehicle": vehicle,
         "vehicle_file": settings.vehicle_file,
@@ -301,6 +374,22 @@ def run_impact_case(params: Mapping[str, Any]) -> Any:
 def save_impact_result(result: Any, folder: Path) -> None:
     """Sweep ``save`` callback: the run folder of ``ImpactResult.save``."""
     result.save(folder)
+
+
+def check_run_folder(folder: Path) -> str | None:
+    """Sweep ``check`` callback: None when a finished case's run folder reads back, else what is wrong.
+
+    Cheap (the summary is parsed, the arrays' archive only recognised): it runs on every case of a rerun.
+    """
+    from pedcert.impact.result import RunFolderError, read_summary
+
+    try:
+        read_summary(folder)
+    except RunFolderError:
+        return "its summary.json is missing, not valid JSON or of another schema"
+    if not zipfile.is_zipfile(folder / "run.npz"):
+        return "its run.npz is missing or not a NumPy archive"
+    return None
 
 
 @dataclass(frozen=True)
@@ -515,7 +604,7 @@ def run_matrix(
         The table rows; failed cases have status ``failed: ...`` and empty numbers.
     """
     out = Path(out_dir)
-    posture = posture or PostureSpec()
+    posture = (posture or PostureSpec()).validate()
     if not vehicles or not speeds_kmh:
         raise ImpactInputError("the matrix needs at least one vehicle and one speed")
     cases = []
@@ -540,6 +629,7 @@ def run_matrix(
         progress=progress,
         description="load cases",
         mismatch=mismatch,
+        check=check_run_folder,
     )
     result = _collect(out, [(c.params["vehicle"], c.params["speed_kmh"]) for c in cases], sweep)
     _write_tables(out, result.rows)
@@ -549,16 +639,18 @@ def run_matrix(
 
 
 def _collect(out: Path, order: Sequence[tuple[str, float]], sweep: SweepResult | None) -> MatrixResult:
+    from pedcert.impact.result import read_summary
+
     failures = {o.key: o.error for o in sweep.failures} if sweep is not None else {}
     rows = []
     for vehicle, speed in order:
         key = case_key(vehicle, speed)
-        summary_path = out / "cases" / key / "summary.json"
-        if key in failures or not summary_path.is_file():
+        folder = out / "cases" / key
+        if key in failures or not folder.is_dir():
             error = failures.get(key, "no run folder")
             rows.append(MatrixRow(vehicle, speed, None, None, None, None, None, f"failed: {error}"))
             continue
-        rows.append(_row_from_summary(vehicle, speed, json.loads(summary_path.read_text(encoding="utf-8"))))
+        rows.append(_row_from_summary(vehicle, speed, read_summary(folder)))
     return MatrixResult(out, tuple(rows), sweep)
 
 
@@ -587,8 +679,26 @@ def load_matrix(folder: str | os.PathLike[str]) -> MatrixResult:
         )
     order = []
     for record_path in records:
-        params = json.loads(record_path.read_text(encoding="utf-8"))["params"]
-        order.append((params["vehicle"], float(params["speed_kmh"])))
+        order.append(_case_of_record(out, record_path))
     rank = {v: k for k, v in enumerate(VEHICLES)}
     order.sort(key=lambda vs: (rank.get(vs[0], len(rank)), vs[0], vs[1]))
     return _collect(out, order, None)
+
+
+def _case_of_record(out: Path, record_path: Path) -> tuple[str, float]:
+    """(vehicle, speed [km/h]) of a matrix case from its ``case.json``, or an error naming the fix."""
+    fix = f"delete {record_path.parent} and rerun 'pedcert matrix -o {out}' (its other cases are kept)"
+    try:
+        record = json.loads(record_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ImpactInputError(f"{record_path} is not valid JSON ({error}): {fix}") from None
+    except OSError as error:
+        raise ImpactInputError(f"{record_path} cannot be read ({error.strerror}): {fix}") from None
+    params = record.get("params") if isinstance(record, dict) else None
+    vehicle = params.get("vehicle") if isinstance(params, dict) else None
+    speed = params.get("speed_kmh") if isinstance(params, dict) else None
+    if not isinstance(vehicle, str) or not isinstance(speed, int | float) or isinstance(speed, bool):
+        raise ImpactInputError(
+            f'{record_path} does not name its case (params "vehicle" and "speed_kmh"): {fix}'
+        )
+    return vehicle, float(speed)

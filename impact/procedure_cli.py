@@ -2,15 +2,24 @@
 
 Every multi-case command runs its cases through :mod:`pedcert.impact.sweep`: a local process pool on all
 cores (``--workers N`` to change), or a Dask cluster with ``--scheduler tcp://HOST:PORT``. Rerunning a command
-on the same output folder skips the finished cases. Exit code 0 when every case ran, 1 when some failed (they
-are listed), 2 for bad input.
+on the same output folder skips the finished cases; a damaged case folder (corrupt ``case.json`` or
+``summary.json``, missing ``run.npz``) is computed again, like a failed case, with one
+``pedcert: warning: ...`` line naming it. Exit code 0 when every case ran, 1 when some failed (they are
+listed), 2 for bad input (options, posture or vehicle files, folders that ``load_matrix`` or ``compare``
+cannot read), checked before any case runs where possible, one line naming the input and the fix.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
+import math
 import os
+import sys
 import time
+import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -59,9 +68,15 @@ def _posture(args: argparse.Namespace) -> Any:
 
 
 def _case_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    from pedcert.impact.errors import ImpactInputError
     from pedcert.impact.matrix import CaseSettings
 
     options = {}
+    stop_ms = args.stop_after_head_impact_ms
+    if stop_ms is not None and not (math.isfinite(stop_ms) and stop_ms >= 0):
+        raise ImpactInputError(
+            f"--stop-after-head-impact-ms {stop_ms:g} must be >= 0 [ms], e.g. 5 (HCT is complete then)"
+        )
     if args.stop_after_head_impact_ms is not None:
         options["stop_after_head_impact"] = 1e-3 * args.stop_after_head_impact_ms
     settings = CaseSettings(
@@ -73,6 +88,32 @@ def _case_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         "workers": args.workers,
         "progress": not args.no_progress,
     }
+
+
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Show the sweep's warnings (a damaged case folder computed again) as one line each on stderr."""
+    from pedcert.impact.sweep import DamagedCaseWarning
+
+    def show(message: Any, category: Any, *_: Any, **__: Any) -> None:
+        print(f"pedcert: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", DamagedCaseWarning)
+        previous, warnings.showwarning = warnings.showwarning, show
+        try:
+            yield
+        finally:
+            warnings.showwarning = previous
+
+
+def _with_warnings(handler: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    @functools.wraps(handler)
+    def run(args: argparse.Namespace) -> int:
+        with _one_line_warnings():
+            return handler(args)
+
+    return run
 
 
 def _finish(sweep: Any, outputs: str) -> int:
@@ -164,7 +205,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     matrix.add_argument("-o", "--output", default="matrix", help="output folder (default matrix/)")
     _add_case_options(matrix)
-    matrix.set_defaults(handler=_run_matrix)
+    matrix.set_defaults(handler=_with_warnings(_run_matrix))
 
     sensitivity = subparsers.add_parser(
         "sensitivity",
@@ -182,7 +223,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "-o", "--output", default="sensitivity", help="output folder (default sensitivity/)"
     )
     _add_case_options(sensitivity)
-    sensitivity.set_defaults(handler=_run_sensitivity)
+    sensitivity.set_defaults(handler=_with_warnings(_run_sensitivity))
 
     compare = subparsers.add_parser(
         "compare",
@@ -216,7 +257,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "-o", "--output", default="uncertainty", help="output folder (default uncertainty/)"
     )
     _add_case_options(uncertainty)
-    uncertainty.set_defaults(handler=_run_uncertainty)
+    uncertainty.set_defaults(handler=_with_warnings(_run_uncertainty))
 
 
 # ----------------------------------------------------------------------------------------------------------

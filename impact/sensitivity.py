@@ -34,6 +34,8 @@ from pedcert.impact.matrix import (
     PostureSpec,
     _row_from_summary,
     case_key,
+    check_options,
+    check_run_folder,
     impact_case,
     run_impact_case,
     save_impact_result,
@@ -130,6 +132,7 @@ def parse_variation(text: str) -> Variation:
                 f"--vary {name}: values {values} must be numbers, e.g. {name}=0.2,0.3"
             ) from None
     if name.startswith("option.") and re.fullmatch(r"option\.[A-Za-z_]\w*", name):
+        check_options([name.split(".", 1)[1]], f"--vary {name}:")
         return Variation(name, tuple(_parse_option_value(v) for v in values))
     raise ImpactInputError(
         f"--vary {name!r} is not a known setting: use posture, friction, ground-friction, dt-ms or "
@@ -201,10 +204,16 @@ def run_sensitivity(
     plots: bool = True,
 ) -> SensitivityResult:
     """Run the baseline case and every varied case (resumable sweep), then write the table and plots."""
+    from pedcert.impact.result import read_summary
+
     if not variations:
         raise ImpactInputError("nothing to vary: give at least one --vary NAME=VALUES")
     out = Path(out_dir)
-    base_posture = posture or PostureSpec()
+    base_posture = (posture or PostureSpec()).validate()
+    for variation in variations:
+        for value in variation.values:
+            if isinstance(value, PostureSpec):
+                value.validate()
     base = impact_case(
         case_key(vehicle, speed_kmh, "baseline"),
         vehicle,
@@ -239,18 +248,19 @@ def run_sensitivity(
         workers=workers,
         progress=progress,
         description="sensitivity cases",
+        check=check_run_folder,
     )
     failures = {o.key: o.error for o in sweep.failures}
     rows: list[SensitivityRow] = []
     baseline_hct = None
     for parameter, label, key in plan:
-        summary_path = out / "cases" / key / "summary.json"
-        if key in failures or not summary_path.is_file():
+        folder = out / "cases" / key
+        if key in failures or not folder.is_dir():
             rows.append(
                 SensitivityRow(parameter, label, None, None, None, None, f"failed: {failures.get(key)}", key)
             )
             continue
-        row = _row_from_summary(vehicle, speed_kmh, json.loads(summary_path.read_text(encoding="utf-8")))
+        row = _row_from_summary(vehicle, speed_kmh, read_summary(folder))
         if parameter == "baseline":
             baseline_hct = row.hct_ms
         delta = None if row.hct_ms is None or baseline_hct is None else row.hct_ms - baseline_hct

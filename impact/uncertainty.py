@@ -41,6 +41,7 @@ from pedcert.impact.matrix import (
     PostureSpec,
     _row_from_summary,
     case_key,
+    check_run_folder,
     impact_case,
     run_impact_case,
     save_impact_result,
@@ -209,6 +210,8 @@ def run_uncertainty(
     plots: bool = True,
 ) -> UncertaintyResult:
     """Sample postures, run every case (resumable sweep), and write the HCT distribution and histogram."""
+    from pedcert.impact.result import read_summary
+
     out = Path(out_dir)
     samples = sample_postures(n, posture, tolerances, seed)
     cases = [
@@ -231,14 +234,16 @@ def run_uncertainty(
         workers=workers,
         progress=progress,
         description="posture samples",
+        check=check_run_folder,
     )
     hcts: list[float | None] = []
+    failed = {o.key for o in sweep.failures}
     for case in cases:
-        summary_path = out / "cases" / case.key / "summary.json"
-        if not summary_path.is_file():
+        folder = out / "cases" / case.key
+        if case.key in failed or not folder.is_dir():
             hcts.append(None)
             continue
-        hcts.append(_row_from_summary(vehicle, speed_kmh, json.loads(summary_path.read_text("utf-8"))).hct_ms)
+        hcts.append(_row_from_summary(vehicle, speed_kmh, read_summary(folder)).hct_ms)
     valid = [h for h in hcts if h is not None]
     distribution = HctDistribution.of(valid, failed=len(hcts) - len(valid))
     result = UncertaintyResult(out, tuple(samples), tuple(hcts), distribution, sweep)

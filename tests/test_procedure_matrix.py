@@ -7,6 +7,8 @@ figures are complete then, and the suite stays within its time budget.
 from __future__ import annotations
 
 import json
+import re
+import shutil
 
 import numpy as np
 import pytest
@@ -251,13 +253,14 @@ def test_compare_matrix_against_a_folder_of_fe_csv_files(matrix, tmp_path):
 
 
 def test_a_failing_case_is_listed_in_the_matrix_and_the_rest_is_kept(tmp_path):
-    broken = CaseSettings(options={"no_such_keyword": 1})
+    # An option the worker's simulate() rejects (the command line checks it up front; the library does not).
+    broken = CaseSettings(options={"stop_after_head_impact": -1.0})
     result = run_matrix(
         tmp_path, vehicles=["FC"], speeds_kmh=[40], settings=broken, workers=1, progress=False
     )
     (row,) = result.rows
-    assert row.status.startswith("failed: TypeError") and row.hct_ms is None
-    assert "no_such_keyword" in result.sweep.summary()
+    assert row.status.startswith("failed: ImpactInputError") and row.hct_ms is None
+    assert "stop_after_head_impact = -1.0 s must be >= 0" in result.sweep.summary()
     assert (tmp_path / "cases" / "FC_40kmh.failed.json").is_file()
     assert "failed" in (tmp_path / "matrix.md").read_text()
     assert (tmp_path / "trajectories.png").is_file(), "the plots show the failed case as failed"
@@ -283,3 +286,142 @@ def test_a_solved_posture_travels_as_payload_named_by_its_digest(tmp_path):
     np.testing.assert_allclose(load_posture(tmp_path / "posture.json").q, solved.q, atol=1e-12)
     with pytest.raises(ImpactInputError, match="released targets"):
         PostureSpec("THUMS", 3, released=("nope",))
+
+
+def _matrix_args(out, *extra):
+    return [
+        "matrix",
+        "--vehicles",
+        "FC",
+        "--speeds-kmh",
+        "40",
+        "50",
+        "-o",
+        str(out),
+        "--workers",
+        "2",
+        "--no-progress",
+        "--stop-after-head-impact-ms",
+        "5",
+        *extra,
+    ]
+
+
+def test_rerun_over_damaged_case_folders_computes_them_again_with_a_warning(matrix, tmp_path, capsys):
+    out = tmp_path / "m"
+    shutil.copytree(matrix, out)
+    (out / "cases" / "FC_40kmh" / "summary.json").write_text('{"schema": "pedcert.imp')
+    (out / "cases" / "FC_50kmh" / "case.json").write_text("{not json")
+    capsys.readouterr()
+    assert cli.main(_matrix_args(out)) == 0
+    captured = capsys.readouterr()
+    warnings = [line for line in captured.err.splitlines() if "damaged" in line]
+    assert len(warnings) == 2 and all(w.startswith("pedcert: warning: case FC_") for w in warnings)
+    assert "FC_40kmh: its summary.json is missing, not valid JSON" in warnings[0]
+    assert "FC_50kmh/case.json is not valid JSON" in warnings[1]
+    assert "Traceback" not in captured.err
+    assert captured.out.count("RECOMPUTED FC_") == 2
+    assert load_matrix(out).rows == load_matrix(matrix).rows, "the recomputed cases give the same table"
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (("FC_40kmh", "summary.json", '{"schema"'), "FC_40kmh is not a complete pedcert impact run folder"),
+        (("FC_40kmh", "summary.json", "[]"), "summary.json holds a JSON list"),
+        (("FC_50kmh", "case.json", "{oops"), "FC_50kmh/case.json is not valid JSON"),
+        (("FC_50kmh", "case.json", '{"params": {"vehicle": "FC"}}'), "does not name its case"),
+    ],
+)
+def test_reading_a_damaged_matrix_folder_is_one_line_naming_the_file_and_the_fix(
+    matrix, tmp_path, capsys, damage, message
+):
+    out = tmp_path / "m"
+    shutil.copytree(matrix, out)
+    key, name, text = damage
+    (out / "cases" / key / name).write_text(text)
+    with pytest.raises(ImpactInputError, match=re.escape(message)) as error:
+        load_matrix(out)
+    assert f"delete {out / 'cases' / key}" in str(error.value)
+    if name == "summary.json":  # compare reads the run folders: the same error, through the command line
+        assert cli.main(["compare", str(out), str(matrix), "-o", str(tmp_path / "c"), "--no-iso"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("pedcert: error: ") and message in err
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("{not json", "is not valid JSON"),
+        (b"\xff\xfe\x00", "is not valid JSON"),
+        ("[1, 2]", "holds a JSON list, not a posture object"),
+        ('{"q": [0.0]}', "is not a pedcert posture file"),
+        ('{"format": "pedcert.posture/1", "q": "x"}', "is not a readable pedcert posture"),
+        (None, "is a folder"),
+        ("missing", "does not exist"),
+    ],
+)
+def test_a_bad_posture_file_is_one_line_before_any_case_runs(tmp_path, capsys, content, message):
+    path = tmp_path / "posture.json"
+    if content is None:
+        path.mkdir()
+    elif content == "missing":
+        pass
+    elif isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    for command in (
+        _matrix_args(tmp_path / "m"),
+        ["sensitivity", "--vary", "friction=0.2", "-o", str(tmp_path)],
+    ):
+        assert cli.main([*command, "--posture-file", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("pedcert: error: ") and message in err, err
+        assert "posture.json" in err
+    assert not (tmp_path / "m" / "cases").exists(), "no case may run (or fail one by one) on a bad posture"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["matrix", "--vehicles", "XX"], "vehicle 'XX' is not an embedded category"),
+        (["matrix", "--vehicles", "FC", "--speeds-kmh", "0"], "speed 0.0 km/h is outside 0-120 km/h"),
+        (["matrix", "--vehicles", "FC", "--speeds-kmh", "-40"], "speed -40.0 km/h is outside"),
+        (["matrix", "--vehicles", "FC", "--posture", "99"], "posture 99 is not in the table for THUMS"),
+        (["matrix", "--vehicles", "FC", "--model", "NOPE"], "model 'NOPE' is not in the posture table"),
+        (["matrix", "--vehicles", "FC", "--friction", "-1"], "friction -1.0 is outside 0-2"),
+        (["matrix", "--vehicles", "FC", "--workers", "0"], "workers must be at least 1"),
+        (["matrix", "--stop-after-head-impact-ms", "-1"], "--stop-after-head-impact-ms -1"),
+        (["matrix", "--t-end-ms", "0"], "t_end 0.0 ms is outside 0-1000 ms"),
+        (["matrix", "--dt-ms", "-0.1"], "dt -0.1 ms must be positive"),
+        (["matrix", "--vehicles", "FC", "--scheduler", "localhost:1"], "tcp://HOST:PORT"),
+        (["sensitivity", "--vary", "friction"], "is not NAME=VALUES"),
+        (["sensitivity", "--vary", "posture=THUMS:x"], "give MODEL:IDS"),
+        (["sensitivity", "--vary", "posture=THUMS:10-12"], "posture 12 is not in the table"),
+        (["sensitivity", "--vary", "friction=a"], "must be numbers"),
+        (["sensitivity", "--vary", "option.nope=1"], "'nope' is not a keyword of pedcert.impact.simulate"),
+        (["sensitivity", "--vary", "option.friction=1"], "'friction' is not a keyword"),
+        (["sensitivity", "--vehicle", "XX", "--vary", "friction=0.2"], "vehicle 'XX' is not an embedded"),
+        (["sensitivity", "--speed-kmh", "0", "--vary", "friction=0.2"], "speed 0.0 km/h is outside"),
+        (["uncertainty", "--n", "0"], "--n 0: sample at least 2 postures"),
+        (["uncertainty", "--n", "-5"], "--n -5: sample at least 2 postures"),
+        (["uncertainty", "--vehicle", "XX", "--n", "3"], "vehicle 'XX' is not an embedded"),
+        (["uncertainty", "--speed-kmh", "-1", "--n", "3"], "speed -1.0 km/h is outside"),
+        (["uncertainty", "--posture", "99", "--n", "3"], "posture 99 is not in the table"),
+        (["uncertainty", "--posture-file", "x.json", "--n", "3"], "does not exist"),
+    ],
+)
+def test_bad_command_line_input_is_one_line_and_exit_code_2(tmp_path, capsys, args, message):
+    assert cli.main([*args, "-o", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("pedcert: error: ") and message in err, err
+    cases = tmp_path / "out" / "cases"
+    assert not cases.exists() or not any(cases.iterdir()), "bad input must stop before any case runs"
+
+
+def test_a_bad_vehicle_file_is_one_error_not_a_failure_per_case(tmp_path, capsys):
+    (tmp_path / "gv.toml").write_text("[FC\nbroken")
+    assert cli.main([*_matrix_args(tmp_path / "m"), "--vehicle-file", str(tmp_path / "gv.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "gv.toml is not valid TOML" in err, err
