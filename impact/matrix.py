@@ -241,8 +241,10 @@ class CaseSettings:
         for name, value in (("friction", self.friction), ("ground friction", self.ground_friction)):
             if not (math.isfinite(value) and 0 <= value <= 2):
                 raise ImpactInputError(f"{name} {value} is outside 0-2: the procedure uses 0.3")
-        if self.dt_ms is not None and not (math.isfinite(self.dt_ms) and self.dt_ms > 0):
-            raise ImpactInputError(f"dt {self.dt_ms} ms must be positive, e.g. 0.1")
+        if self.dt_ms is not None and not (math.isfinite(self.dt_ms) and 0.001 <= self.dt_ms <= 2.0):
+            raise ImpactInputError(
+                f"dt {self.dt_ms} ms is outside 0.001-2 ms (the integrator's range), e.g. 0.1"
+            )
         if self.vehicle_file is not None:
             path = Path(self.vehicle_file)
             if not path.is_file():

@@ -18,6 +18,7 @@ varied setting); the run folders under ``cases/``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -210,10 +211,16 @@ def run_sensitivity(
         raise ImpactInputError("nothing to vary: give at least one --vary NAME=VALUES")
     out = Path(out_dir)
     base_posture = (posture or PostureSpec()).validate()
+    base_settings = settings or CaseSettings()
     for variation in variations:
         for value in variation.values:
             if isinstance(value, PostureSpec):
                 value.validate()
+            elif variation.name in _NUMERIC:  # the settings' own checks, before any case runs
+                try:
+                    dataclasses.replace(base_settings, **{_NUMERIC[variation.name]: float(value)})
+                except ImpactInputError as error:
+                    raise ImpactInputError(f"--vary {variation.name}={value:g}: {error}") from None
     base = impact_case(
         case_key(vehicle, speed_kmh, "baseline"),
         vehicle,

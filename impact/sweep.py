@@ -486,7 +486,13 @@ def run_sweep(
         raise SweepInputError(f"case keys must be unique, these repeat: {duplicates}")
     out = Path(out_dir)
     cases_dir = out / "cases"
-    cases_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        cases_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:  # -o names a file, a path through a file, or a folder one may not write
+        raise SweepInputError(
+            f"output folder {out} cannot be created or written ({error.strerror}: {error.filename}): give -o "
+            "a folder path (new or one written by the same command) where you may write"
+        ) from None
     for stale in cases_dir.glob(".*.tmp-*"):  # left by a killed invocation: never complete
         shutil.rmtree(stale, ignore_errors=True)
 

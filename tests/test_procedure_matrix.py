@@ -394,7 +394,10 @@ def test_a_bad_posture_file_is_one_line_before_any_case_runs(tmp_path, capsys, c
         (["matrix", "--vehicles", "FC", "--workers", "0"], "workers must be at least 1"),
         (["matrix", "--stop-after-head-impact-ms", "-1"], "--stop-after-head-impact-ms -1"),
         (["matrix", "--t-end-ms", "0"], "t_end 0.0 ms is outside 0-1000 ms"),
-        (["matrix", "--dt-ms", "-0.1"], "dt -0.1 ms must be positive"),
+        (["matrix", "--dt-ms", "-0.1"], "dt -0.1 ms is outside 0.001-2 ms"),
+        (["sensitivity", "--vary", "friction=0.2,-1"], "--vary friction=-1: friction -1.0 is outside 0-2"),
+        (["sensitivity", "--vary", "ground-friction=5"], "ground friction 5.0 is outside 0-2"),
+        (["sensitivity", "--vary", "dt-ms=0"], "--vary dt-ms=0: dt 0.0 ms is outside"),
         (["matrix", "--vehicles", "FC", "--scheduler", "localhost:1"], "tcp://HOST:PORT"),
         (["sensitivity", "--vary", "friction"], "is not NAME=VALUES"),
         (["sensitivity", "--vary", "posture=THUMS:x"], "give MODEL:IDS"),
@@ -425,3 +428,13 @@ def test_a_bad_vehicle_file_is_one_error_not_a_failure_per_case(tmp_path, capsys
     assert cli.main([*_matrix_args(tmp_path / "m"), "--vehicle-file", str(tmp_path / "gv.toml")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "gv.toml is not valid TOML" in err, err
+
+
+@pytest.mark.parametrize("command", ["matrix", "uncertainty"])
+def test_an_output_path_through_a_file_is_one_line(tmp_path, capsys, command):
+    (tmp_path / "afile").write_text("not a folder")
+    args = [command, "--no-progress", "-o", str(tmp_path / "afile" / "out")]
+    args += ["--vehicles", "FC", "--speeds-kmh", "40"] if command == "matrix" else ["--n", "2"]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "afile/out cannot be created or written (Not a directory" in err, err
