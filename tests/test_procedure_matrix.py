@@ -438,3 +438,23 @@ def test_an_output_path_through_a_file_is_one_line(tmp_path, capsys, command):
     assert cli.main(args) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "afile/out cannot be created or written (Not a directory" in err, err
+
+
+def test_sensitivity_rerun_recomputes_a_truncated_run_npz_and_summary(tmp_path, capsys):
+    args = ["sensitivity", "--vary", "friction=0.2", "-o", str(tmp_path), "--t-end-ms", "2"]
+    args += ["--workers", "1", "--no-progress"]
+    assert cli.main(args) == 0
+    cases = tmp_path / "cases"
+    npz = cases / "FC_40kmh_baseline" / "run.npz"
+    npz.write_bytes(npz.read_bytes()[:100])
+    (cases / "FC_40kmh_friction=0.2" / "summary.json").write_text("")
+    first = (tmp_path / "sensitivity.csv").read_text()
+    capsys.readouterr()
+    assert cli.main(args) == 0
+    captured = capsys.readouterr()
+    damaged = [line for line in captured.err.splitlines() if "damaged" in line]
+    assert len(damaged) == 2 and all(line.startswith("pedcert: warning: case FC_40kmh_") for line in damaged)
+    assert "run.npz is missing or not a NumPy archive" in damaged[0]
+    assert "summary.json is missing, not valid JSON" in damaged[1]
+    assert "2 computed, 0 resumed" in captured.out and "Traceback" not in captured.err
+    assert (tmp_path / "sensitivity.csv").read_text() == first, "recomputed cases give the same table"
