@@ -9,6 +9,11 @@ Function (its instruction list) and emits two Python functions with the same arg
 
 Both evaluate every branch of an ``if_else`` (as CasADi does), so the expressions must be domain safe in
 both branches (clip before ``sqrt``, ``acos``, ``log``). The tests compare both against the CasADi Function.
+
+With ``invariant=`` (the indices of inputs that stay fixed over many calls, for example the parameters),
+a third twin ``bind(*invariant_args)`` evaluates once every instruction that depends on those inputs and
+constants only, and returns a float function of the remaining inputs that evaluates only the rest. The
+operations and their order are the Function's, so ``bind(...)(...)`` gives the same floats as ``scalar``.
 """
 
 from __future__ import annotations
@@ -79,10 +84,91 @@ class GeneratedFunction:
     source: str
     scalar: Callable[..., tuple]
     vector: Callable[..., tuple]
+    #: ``bind(*invariant_args) -> evaluate(*other_args) -> tuple`` (None unless ``invariant`` was given).
+    bind: Callable[..., Callable[..., tuple]] | None = None
 
 
-def generate_python(function: ca.Function) -> GeneratedFunction:
-    """Generate :class:`GeneratedFunction` from an SX ``function`` whose outputs are all scalars."""
+def _bind_source(function: ca.Function, scalar_inputs: list[bool], invariant: tuple[int, ...]) -> str:
+    """Source of ``bind``: invariant instructions in the outer function, the others in a closure.
+
+    In the closure an instruction runs only when it can matter: an operand ``x`` of ``if_else_zero(c, x)``
+    is needed only when ``c`` holds, so each instruction gets the conditions common to all its uses
+    (conditions computed before it) as a guard, and runs under ``if``. A skipped value only ever feeds an
+    ``if_else_zero`` whose condition is false, so the outputs are the same floats.
+    """
+    fixed = set(invariant)
+    slots: dict[int, tuple[str, str]] = {}  # work slot -> (kind, Python operand); kind in const/fixed/varying
+    outer: list[str] = []
+    inner: list[tuple[str, int, list[tuple[str, str]], str]] = []  # (name, op, operands, line)
+    outputs: dict[int, tuple[str, str]] = {}
+    for k in range(function.n_instructions()):
+        op = function.instruction_id(k)
+        out = function.instruction_output(k)
+        ins = function.instruction_input(k)
+        name = f"v{k}"
+        if op == ca.OP_INPUT:
+            i, nz = ins
+            source = f"x{i}" if scalar_inputs[i] else f"x{i}[{nz}]"
+            if i in fixed:
+                outer.append(f"{name} = {source}")
+                slots[out[0]] = ("fixed", name)
+            else:
+                inner.append((name, op, [], f"{name} = {source}"))
+                slots[out[0]] = ("varying", name)
+        elif op == ca.OP_OUTPUT:
+            outputs[out[0]] = slots[ins[0]]
+        elif op == ca.OP_CONST:
+            slots[out[0]] = ("const", f"({float(function.instruction_constant(k))!r})")
+        elif op in _OPS:
+            operands = [slots[j] for j in ins]
+            line = f"{name} = " + _OPS[op][0].format(*(o[1] for o in operands))
+            if any(o[0] == "varying" for o in operands):
+                inner.append((name, op, operands, line))
+                slots[out[0]] = ("varying", name)
+            else:
+                outer.append(line)
+                slots[out[0]] = ("fixed", name)
+        else:
+            raise NotImplementedError(f"CasADi operation {op} in {function.name()} has no Python form")
+    position = {entry[0]: k for k, entry in enumerate(inner)}
+    guards: dict[str, frozenset[str]] = {o[1]: frozenset() for o in outputs.values() if o[0] == "varying"}
+    for name, op, operands, _ in reversed(inner):
+        guard = frozenset(c for c in guards.get(name, frozenset()) if position.get(c, -1) < position[name])
+        guards[name] = guard
+        for index, (kind, operand) in enumerate(operands):
+            if kind != "varying":
+                continue
+            needed = guard
+            if op == ca.OP_IF_ELSE_ZERO and index == 1 and operands[0][1] != operand:
+                needed = guard | {operands[0][1]}
+            guards[operand] = guards[operand] & needed if operand in guards else needed
+    literals = sorted({c for g in guards.values() for c in g if c in position}, key=position.get)
+    body = [f"{c} = 0.0" for c in literals]
+    current: frozenset[str] = frozenset()
+    for name, _, _, line in inner:
+        guard = guards[name]
+        if guard != current:
+            current = guard
+            if guard:
+                body.append("if " + " and ".join(sorted(guard, key=lambda c: position.get(c, -1))) + ":")
+        body.append(f"    {line}" if current else line)
+    others = ", ".join(f"x{i}" for i in range(function.n_in()) if i not in fixed)
+    result = ", ".join(outputs[i][1] for i in range(function.n_out())) + ","
+    lines = [f"def bind({', '.join(f'x{i}' for i in invariant)}):"]
+    lines.extend(f"    {line}" for line in outer)
+    lines.append(f"    def evaluate({others}):")
+    lines.extend(f"        {line}" for line in body)
+    lines.append(f"        return ({result})")
+    lines.append("    return evaluate")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def generate_python(function: ca.Function, invariant: tuple[int, ...] = ()) -> GeneratedFunction:
+    """Generate :class:`GeneratedFunction` from an SX ``function`` whose outputs are all scalars.
+
+    ``invariant`` lists the indices of the inputs that ``bind`` fixes (see the module docstring).
+    """
     if not function.is_a("SXFunction"):
         raise TypeError(f"generate_python needs an SX Function, got {function.class_name()}")
     for i in range(function.n_out()):
@@ -119,9 +205,15 @@ def generate_python(function: ca.Function) -> GeneratedFunction:
         lines.extend(f"    {line}" for line in body)
         lines.append(f"    return ({outputs})")
         lines.append("")
+    if invariant:
+        lines.append(_bind_source(function, scalar_inputs, tuple(invariant)))
     source = "\n".join(lines)
-    namespace: dict[str, object] = {"_m": math, "_np": np, "_sign": _sign}
+    namespace: dict[str, object] = {"_m": math, "_np": np, "_sign": _sign, "inf": math.inf, "nan": math.nan}
     exec(compile(source, f"<generated {function.name()}>", "exec"), namespace)
     return GeneratedFunction(
-        name=function.name(), source=source, scalar=namespace["scalar"], vector=namespace["vector"]
+        name=function.name(),
+        source=source,
+        scalar=namespace["scalar"],
+        vector=namespace["vector"],
+        bind=namespace.get("bind"),
     )

@@ -320,7 +320,8 @@ def _branch_functions() -> dict[str, ca.Function]:
 
 @cache
 def _generated() -> dict[str, GeneratedFunction]:
-    generated = {name: generate_python(f) for name, f in _branch_functions().items()}
+    # The branch functions take (deflection, theta, config): theta and config are fixed per parameter set.
+    generated = {name: generate_python(f, invariant=(1, 2)) for name, f in _branch_functions().items()}
     generated["layer"] = generate_python(layer_force_function())
     return generated
 
@@ -332,22 +333,58 @@ def _inputs(params: FoamParameters, impactor: Impactor, include_end_stop: bool) 
     return theta, config
 
 
+class _ScalarLayer:
+    """gv_layer_force on floats for one parameter set, branch by branch (the same expressions).
+
+    Everything that depends on the parameters only (spreading length, kink depths, ...) is evaluated once
+    by the generated ``bind``; a call evaluates the deflection-dependent rest of the branch it needs.
+    """
+
+    __slots__ = ("end_stop", "loading", "shape", "shapes")
+
+    def __init__(self, theta: tuple, config: tuple) -> None:
+        generated = _generated()
+        self.loading = generated["loading"].bind(theta, config)
+        self.end_stop = generated["end_stop"].bind(theta, config)
+        self.shape = generated["shape"].bind(theta, config)
+        # The impact integrator unloads from one max_deflection for many steps: its shape is kept.
+        self.shapes: dict[float, tuple[float, float]] = {}
+
+    def __call__(self, d: float, d_max: float) -> float:
+        if d <= 0.0:
+            return self.end_stop(d)[0]
+        if d >= d_max:
+            return self.loading(d)[0]
+        shape = self.shapes.get(d_max)
+        if shape is None:
+            if len(self.shapes) >= 256:
+                self.shapes.clear()
+            shape = self.shapes[d_max] = self.shape(d_max)
+        peak, exponent = shape
+        ratio = min(max(d, 1e-12) / max(d_max, 1e-9), 1.0)
+        return peak * math.exp(exponent * math.log(ratio)) + self.end_stop(d)[0]
+
+
 @lru_cache(maxsize=256)
-def _unloading_shape(max_deflection: float, theta: tuple, config: tuple) -> tuple[float, float]:
-    # The impact integrator unloads from one max_deflection for many steps: compute its shape once.
-    return _generated()["shape"].scalar(max_deflection, theta, config)
+def _scalar_layer_of(params: FoamParameters, impactor: Impactor, include_end_stop: bool) -> _ScalarLayer:
+    return _ScalarLayer(*_inputs(params, impactor, include_end_stop))
 
 
-def _scalar_force(d: float, d_max: float, theta: tuple, config: tuple) -> float:
-    """gv_layer_force on floats, branch by branch (the same expressions, only the branch needed)."""
-    if d <= 0.0:
-        return _generated()["end_stop"].scalar(d, theta, config)[0]
-    if d >= d_max:
-        return _generated()["loading"].scalar(d, theta, config)[0]
-    peak, exponent = _unloading_shape(d_max, theta, config)
-    ratio = min(max(d, 1e-12) / max(d_max, 1e-9), 1.0)
-    unloading = peak * math.exp(exponent * math.log(ratio))
-    return unloading + _generated()["end_stop"].scalar(d, theta, config)[0]
+#: (id(params), id(impactor), include_end_stop) -> (params, impactor, evaluator): the hot path's cache,
+#: which hashes two ints instead of two dataclasses (the entry keeps the objects, so their ids stay theirs).
+_SCALAR_BY_ID: dict[tuple[int, int, object], tuple[FoamParameters, Impactor, _ScalarLayer]] = {}
+
+
+def _scalar_layer(params: FoamParameters, impactor: Impactor, include_end_stop: object) -> _ScalarLayer:
+    key = (id(params), id(impactor), include_end_stop)
+    entry = _SCALAR_BY_ID.get(key)
+    if entry is not None and entry[0] is params and entry[1] is impactor:
+        return entry[2]
+    if len(_SCALAR_BY_ID) >= 1024:
+        _SCALAR_BY_ID.clear()
+    layer = _scalar_layer_of(params, impactor, bool(include_end_stop))
+    _SCALAR_BY_ID[key] = (params, impactor, layer)
+    return layer
 
 
 _SCALAR_LOOP_LIMIT = 16  # below this many values, looping the scalar code beats numpy's per-call cost
@@ -382,10 +419,10 @@ def layer_force(
     float or numpy.ndarray
         The force [N], a float for scalar inputs, else an array of the broadcast shape.
     """
-    theta, config = _inputs(params, impactor, bool(include_end_stop))
     if type(deflection) is float and type(max_deflection) is float:  # the integrator's hot path
         if math.isfinite(deflection) and math.isfinite(max_deflection):
-            return _scalar_force(deflection, max_deflection, theta, config)
+            return _scalar_layer(params, impactor, include_end_stop)(deflection, max_deflection)
+    scalar = _scalar_layer(params, impactor, include_end_stop)
     if np.ndim(deflection) == 0 and np.ndim(max_deflection) == 0:
         d, d_max = float(deflection), float(max_deflection)
         if not (math.isfinite(d) and math.isfinite(d_max)):
@@ -394,7 +431,7 @@ def layer_force(
                 value=(deflection, max_deflection),
                 fix="pass finite deflections in metres",
             )
-        return _scalar_force(d, d_max, theta, config)
+        return scalar(d, d_max)
     d, d_max = np.broadcast_arrays(np.asarray(deflection, dtype=float), np.asarray(max_deflection, float))
     if not (np.all(np.isfinite(d)) and np.all(np.isfinite(d_max))):
         raise CorridorInputError(
@@ -403,10 +440,8 @@ def layer_force(
             fix="pass finite deflections in metres",
         )
     if d.size <= _SCALAR_LOOP_LIMIT:
-        flat = [
-            _scalar_force(a, b, theta, config)
-            for a, b in zip(d.ravel().tolist(), d_max.ravel().tolist(), strict=True)
-        ]
+        flat = [scalar(a, b) for a, b in zip(d.ravel().tolist(), d_max.ravel().tolist(), strict=True)]
         return np.array(flat).reshape(d.shape)
+    theta, config = _inputs(params, impactor, bool(include_end_stop))
     force = _generated()["layer"].vector(d, d_max, theta, config)[0]
     return np.broadcast_to(force, d.shape).astype(float)

@@ -19,7 +19,8 @@ from pedcert.corridors import (
     layer_force_function,
     published_parameters,
 )
-from pedcert.corridors.layer_model import layer_config, loading_energy_function
+from pedcert.corridors.codegen import generate_python
+from pedcert.corridors.layer_model import _generated, layer_config, loading_energy_function
 from pedcert.errors import InputError
 
 DEFLECTIONS = np.linspace(0.0, 0.098, 50)  # [m], below the 99 mm end stop
@@ -173,3 +174,22 @@ def test_foam_parameters_vector_round_trip():
     with pytest.raises(CorridorInputError, match="shape"):
         params.with_vector(np.ones(3))
     assert isinstance(params, FoamParameters)
+
+
+@given(d=st.floats(-0.02, 0.2), region=st.sampled_from(REGIONS), stop=st.booleans())
+def test_bound_generated_code_gives_the_same_floats_as_the_full_code(d, region, stop):
+    theta = tuple(published_parameters(region).as_vector().tolist())
+    config = tuple(layer_config(region, include_end_stop=stop).tolist())
+    for name, generated in _generated().items():
+        if generated.bind is None:
+            continue
+        assert generated.bind(theta, config)(d) == generated.scalar(d, theta, config), name
+
+
+def test_bound_code_only_evaluates_the_branch_it_needs():
+    x, p = ca.SX.sym("x"), ca.SX.sym("p")
+    # The full code evaluates both branches (math.sqrt of a negative number raises); bind does not.
+    function = ca.Function("f", [x, p], [ca.if_else(x > p, ca.sqrt(x - p), ca.log(p - x)) * x])
+    evaluate = generate_python(function, invariant=(1,)).bind(1.0)
+    for value in (0.25, 0.5, 2.0, 5.0):
+        assert evaluate(value)[0] == pytest.approx(float(function(value, 1.0)), rel=1e-15)
