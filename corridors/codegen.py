@@ -57,8 +57,9 @@ _OPS: dict[int, tuple[str, str]] = {
     ca.OP_FABS: ("abs({0})", "_np.abs({0})"),
     ca.OP_SIGN: ("_sign({0})", "_np.sign({0})"),
     ca.OP_IF_ELSE_ZERO: ("({1} if {0} else 0.0)", "_np.where({0}, {1}, 0.0)"),
-    ca.OP_FMIN: ("min({0}, {1})", "_np.minimum({0}, {1})"),
-    ca.OP_FMAX: ("max({0}, {1})", "_np.maximum({0}, {1})"),
+    # Exactly the builtins min/max (first operand unless the second is smaller/larger), without their call.
+    ca.OP_FMIN: ("({1} if {1} < {0} else {0})", "_np.minimum({0}, {1})"),
+    ca.OP_FMAX: ("({1} if {1} > {0} else {0})", "_np.maximum({0}, {1})"),
     ca.OP_INV: ("1.0 / {0}", "1.0 / {0}"),
     ca.OP_TANH: ("_m.tanh({0})", "_np.tanh({0})"),
     ca.OP_ATAN2: ("_m.atan2({0}, {1})", "_np.arctan2({0}, {1})"),
@@ -130,6 +131,17 @@ def _bind_source(function: ca.Function, scalar_inputs: list[bool], invariant: tu
                 slots[out[0]] = ("fixed", name)
         else:
             raise NotImplementedError(f"CasADi operation {op} in {function.name()} has no Python form")
+    # A comparison used only as a condition stays a bool (no float() call; the same truth value).
+    logical_ops = {ca.OP_LT, ca.OP_LE, ca.OP_EQ, ca.OP_NE, ca.OP_NOT, ca.OP_AND, ca.OP_OR}
+    as_condition: dict[str, bool] = {o[1]: False for o in outputs.values()}
+    for _, op, operands, _ in inner:
+        for index, (_, operand) in enumerate(operands):
+            condition = (op == ca.OP_IF_ELSE_ZERO and index == 0) or op in {ca.OP_NOT, ca.OP_AND, ca.OP_OR}
+            as_condition[operand] = as_condition.get(operand, True) and condition
+    for k, (name, op, operands, line) in enumerate(inner):
+        if op in logical_ops and as_condition.get(name, False):
+            prefix = f"{name} = float("
+            inner[k] = (name, op, operands, f"{name} = " + line[len(prefix) : -1])
     position = {entry[0]: k for k, entry in enumerate(inner)}
     guards: dict[str, frozenset[str]] = {o[1]: frozenset() for o in outputs.values() if o[0] == "varying"}
     for name, op, operands, _ in reversed(inner):
