@@ -258,25 +258,35 @@ class CaseSettings:
 _SET_BY_CASE = ("friction", "ground_friction", "t_end", "dt", "posture_label", "joint_resistance")
 
 
-def check_options(names: Sequence[str] | Mapping[str, Any], where: str = "option") -> None:
-    """Raise :class:`ImpactInputError` unless every name is a keyword option of ``simulate``."""
-    if not names:
+def check_options(options: Mapping[str, Any], where: str = "option") -> None:
+    """Raise :class:`ImpactInputError` unless every item is a keyword option of ``simulate`` of its type.
+
+    Types are checked by ``simulate``'s annotations (``bool``: true/false, ``float``: a finite number);
+    ranges are ``simulate``'s to check.
+    """
+    if not options:
         return
     import inspect
 
     from pedcert.impact.simulation import simulate
 
-    allowed = [
-        n
+    parameters = {
+        n: p
         for n, p in inspect.signature(simulate).parameters.items()
         if p.kind is inspect.Parameter.KEYWORD_ONLY and n not in _SET_BY_CASE
-    ]
-    unknown = [n for n in names if n not in allowed]
-    if unknown:
-        raise ImpactInputError(
-            f"{where} {unknown[0]!r} is not a keyword of pedcert.impact.simulate that a case may set: use "
-            f"one of {allowed} (friction, ground friction, t_end and dt have their own options)"
-        )
+    }
+    for name, value in options.items():
+        if name not in parameters:
+            raise ImpactInputError(
+                f"{where} {name!r} is not a keyword of pedcert.impact.simulate that a case may set: use "
+                f"one of {list(parameters)} (friction, ground friction, t_end and dt have their own options)"
+            )
+        annotation = str(parameters[name].annotation)
+        number = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+        if annotation == "bool" and not isinstance(value, bool):
+            raise ImpactInputError(f"{where} {name}={value!r} must be true or false")
+        if annotation.startswith("float") and not (number or (value is None and "None" in annotation)):
+            raise ImpactInputError(f"{where} {name}={value!r} must be a finite number")
 
 
 def impact_case_params(

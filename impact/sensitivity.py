@@ -133,8 +133,10 @@ def parse_variation(text: str) -> Variation:
                 f"--vary {name}: values {values} must be numbers, e.g. {name}=0.2,0.3"
             ) from None
     if name.startswith("option.") and re.fullmatch(r"option\.[A-Za-z_]\w*", name):
-        check_options([name.split(".", 1)[1]], f"--vary {name}:")
-        return Variation(name, tuple(_parse_option_value(v) for v in values))
+        parsed = tuple(_parse_option_value(v) for v in values)
+        for value in parsed:
+            check_options({name.split(".", 1)[1]: value}, f"--vary {name}:")
+        return Variation(name, parsed)
     raise ImpactInputError(
         f"--vary {name!r} is not a known setting: use posture, friction, ground-friction, dt-ms or "
         "option.<simulate keyword>"

@@ -405,6 +405,8 @@ def test_a_bad_posture_file_is_one_line_before_any_case_runs(tmp_path, capsys, c
         (["sensitivity", "--vary", "friction=a"], "must be numbers"),
         (["sensitivity", "--vary", "option.nope=1"], "'nope' is not a keyword of pedcert.impact.simulate"),
         (["sensitivity", "--vary", "option.friction=1"], "'friction' is not a keyword"),
+        (["sensitivity", "--vary", "option.gravity=maybe"], "gravity='maybe' must be true or false"),
+        (["sensitivity", "--vary", "option.stop_after_head_impact=soon"], "must be a finite number"),
         (["sensitivity", "--vehicle", "XX", "--vary", "friction=0.2"], "vehicle 'XX' is not an embedded"),
         (["sensitivity", "--speed-kmh", "0", "--vary", "friction=0.2"], "speed 0.0 km/h is outside"),
         (["uncertainty", "--n", "0"], "--n 0: sample at least 2 postures"),
