@@ -183,28 +183,34 @@ def test_hct_distribution_statistics():
 
 
 def test_uncertainty_command_at_reduced_size(tmp_path, capsys):
-    code = cli.main(
-        [
-            "uncertainty",
-            "--n",
-            "3",
-            "--seed",
-            "2",
-            "-o",
-            str(tmp_path),
-            "--workers",
-            "2",
-            "--no-progress",
-            "--stop-after-head-impact-ms",
-            "5",
-        ]
-    )
+    args = [
+        "uncertainty",
+        "--n",
+        "3",
+        "--seed",
+        "2",
+        "-o",
+        str(tmp_path),
+        "--workers",
+        "2",
+        "--no-progress",
+        "--stop-after-head-impact-ms",
+        "5",
+    ]
+    code = cli.main(args)
     out = capsys.readouterr().out
     stats = json.loads((tmp_path / "uncertainty.json").read_text())
     assert code in (0, 1)  # a sample whose posture the IK cannot reach is a recorded failure
     assert stats["n"] + stats["failed"] == 3 and stats["n"] >= 2
     assert stats["hct_p5_ms"] <= stats["hct_mean_ms"] <= stats["hct_p95_ms"]
     assert "HCT" in out and (tmp_path / "hct_histogram.png").is_file()
+    # A finished sample whose summary was damaged (a bad copy) is computed again; the statistics stay.
+    finished = sorted(p for p in (tmp_path / "cases").iterdir() if (p / "summary.json").is_file())
+    (finished[0] / "summary.json").write_text('{"hct_ms": ')
+    assert cli.main(args) == code
+    err = capsys.readouterr().err
+    assert err.count("its folder was damaged") == 1 and f"case {finished[0].name}:" in err
+    assert json.loads((tmp_path / "uncertainty.json").read_text()) == stats
 
 
 def test_demo_step_writes_the_report(tmp_path, monkeypatch, matrix):
