@@ -2,7 +2,8 @@
 
 Peer: ``scipy.optimize.least_squares`` (trust-region reflective, bounds) with a 2-point finite-difference
 Jacobian on the same problem: the same layer model (pedcert's generated numpy code), the same data, the same
-starts (the cvxpy pre-fit and its deterministic restarts), and the same cost
+starts (the cvxpy pre-fit and its deterministic restarts, with the same policy: no restart once a
+converged start lies inside the corridor), and the same cost
 
     J(x) = sum_i w_i r_i(x)^2 + W sum_i w_i v_i(x)^2 + rho |x - x_prefit|^2,
 
@@ -34,6 +35,7 @@ from pedcert.corridors import (
 from pedcert.corridors.cli import demo_fleet_curves
 from pedcert.corridors.fit import (
     BOUNDS,
+    CORRIDOR_TOLERANCE,
     FREE_PARAMETERS,
     MIN_STRAIN_GAP,
     REGULARIZATION,
@@ -80,6 +82,11 @@ class Cost:
             ]
         )
 
+    def excess(self, x):
+        """Largest scaled excess of the model over the corridor [-] (0 inside)."""
+        force = layer_force(_from_variables(x, self.template), self.d, self.d_max)
+        return float(np.max(np.maximum(force - self.upper, self.lower - force) / self.scale))
+
     def __call__(self, x):
         return float(np.sum(self.residuals(x) ** 2))
 
@@ -121,6 +128,8 @@ def peer_fit(corridors, template, starts):
         value = cost(to_x(solution.x))
         if best is None or value < best[0]:
             best = (value, to_x(solution.x), solution.nfev)
+            if solution.status > 0 and cost.excess(best[1]) <= CORRIDOR_TOLERANCE:
+                break  # the same restart policy as fit_region: none once a converged start is inside
     return best, cost
 
 

@@ -14,8 +14,9 @@ Problem (one region, one or more load cases, for example bumper_CL and bumper_BC
 :math:`F_i` is the layer model (the cached CasADi Function ``gv_layer_force``), loading branch on loading
 points and, on unloading points, unloading from where the covering vehicles turned (``Band.turn``).
 The first start is the convex pre-fit (:mod:`pedcert.corridors.prefit`); a few deterministic restarts
-(strains shifted down and up, then the template set itself) guard against local minima; the best
-solution is kept. The NLP is built once per problem size and cached; the data are its parameters.
+(strains shifted down and up, then the template set itself) guard against local minima that leave the
+corridor: they run only while no converged solution lies inside it; the best solution is kept. The NLP
+is built once per problem size and cached; the data are its parameters.
 """
 
 from __future__ import annotations
@@ -84,6 +85,9 @@ MIN_STRAIN_GAP = 0.02
 REGULARIZATION = 1e-4
 #: Weight of the squared slacks of the soft corridor constraints.
 SLACK_WEIGHT = 1e3
+#: Largest excess over the corridor [-] (scaled by the load case's median peak force) of a solution that
+#: counts as inside it (the tolerance of :func:`evaluate_fit`'s inside fraction).
+CORRIDOR_TOLERANCE = 1e-6
 _IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
@@ -520,6 +524,7 @@ def fit_region(
     impactor: Impactor = DEFAULT_IMPACTOR,
     restarts: int = 2,
     load_cases: Sequence[str] | None = None,
+    restart_when_inside: bool = False,
 ) -> FitResult:
     """Fit the foam and interface parameters of ``region`` to its corridors with IPOPT.
 
@@ -538,9 +543,12 @@ def fit_region(
         The impactor of the corridors' tests.
     restarts
         Number of deterministic restarts after the pre-fit start (0 to 3: strains shifted down, up, then
-        the template set).
+        the template set). They run only while the best solution so far leaves the corridor (by more
+        than ``CORRIDOR_TOLERANCE``) or IPOPT did not converge, unless ``restart_when_inside``.
     load_cases
         Load cases to take from a corridors dict (default: the region's).
+    restart_when_inside
+        Run all restarts even when a converged solution already lies inside the corridor.
 
     Returns
     -------
@@ -594,6 +602,9 @@ def fit_region(
         value = float(solution["f"])
         if math.isfinite(value) and (best is None or value < best[0]):
             best = (value, np.array(solution["x"]).ravel(), stats)
+            inside = _converged_inside(stats, best[1], np.array(solution["g"]).ravel(), data[6] > 0.0)
+            if inside and not restart_when_inside:
+                break  # the restarts guard against a local minimum that leaves the corridor
     if best is None:
         raise FitError(
             f"IPOPT found no finite solution for the {region} from {len(starts)} starts; "
@@ -620,6 +631,18 @@ def fit_region(
         objective=value,
         starts=len(starts),
     )
+
+
+def _converged_inside(stats: dict, x: np.ndarray, g: np.ndarray, real: np.ndarray) -> bool:
+    """Whether IPOPT converged to a point with the model inside the corridor at every ``real`` point.
+
+    The corridor constraints are ``(F - upper)/P - s <= 0`` and ``(lower - F)/P - s <= 0``: ``g + s`` is the
+    scaled excess over the corridor, which must not exceed ``CORRIDOR_TOLERANCE``.
+    """
+    size = real.size
+    slacks = x[len(FREE_PARAMETERS) :]
+    excess = np.maximum(g[:size] + slacks, g[size : 2 * size] + slacks)[real]
+    return bool(stats.get("success", False)) and float(np.max(excess, initial=0.0)) <= CORRIDOR_TOLERANCE
 
 
 def _bound(name: str, side: int) -> float:
