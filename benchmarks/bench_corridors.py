@@ -165,7 +165,7 @@ def main() -> int:
         total_peer += t_peer
         print(
             f"{region:22}{t_ours:>10.3f}{t_peer:>9.3f}{t_peer / t_ours:>10.1f}x{our_cost:>12.4e}"
-            f"{peer_cost:>12.4e}{our_cost / peer_cost:>11.3f}{ours.rms_relative:>9.2%}"
+            f"{peer_cost:>12.4e}{our_cost / peer_cost:>11.4f}{ours.rms_relative:>9.2%}"
             f"{ours.inside_fraction:>8.0%}"
         )
     print(f"{'all five regions':22}{total_ours:>10.3f}{total_peer:>9.3f}{total_peer / total_ours:>10.1f}x")

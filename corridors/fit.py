@@ -144,6 +144,8 @@ class FitProblem:
         ``fit_objective_gradient(x, s, data) -> (dJ/dx, dJ/ds)``.
     forces
         ``fit_forces(x, data) -> F`` [N], the model at every grid point.
+    force_jacobian
+        ``fit_force_jacobian(x, data, fixed) -> (F, dF/dx)``, for the final Gauss-Newton polish.
     """
 
     size: int
@@ -152,6 +154,7 @@ class FitProblem:
     objective: ca.Function
     gradient: ca.Function
     forces: ca.Function
+    force_jacobian: ca.Function
 
     #: Rows of the data matrix: deflection, max deflection, median, lower, upper, scale, weight.
     DATA_ROWS = 7
@@ -225,6 +228,13 @@ def fit_problem(n_load: int, n_unload: int) -> FitProblem:
             ["grad_x", "grad_s"],
         ),
         forces=ca.Function("fit_forces", [x, data, fixed], [forces], ["x", "data", "fixed"], ["force"]),
+        force_jacobian=ca.Function(
+            "fit_force_jacobian",
+            [x, data, fixed],
+            [forces.T, ca.jacobian(forces.T, x)],
+            ["x", "data", "fixed"],
+            ["force", "jac_force_x"],
+        ),
     )
 
 
@@ -591,8 +601,9 @@ def fit_region(
     ubx = np.concatenate([[_bound(name, 1) for name in FREE_PARAMETERS], np.full(size, np.inf)])
     lbg = np.concatenate([np.full(2 * size, -np.inf), [MIN_STRAIN_GAP]])
     ubg = np.concatenate([np.zeros(2 * size), [np.inf]])
-    best, iterations = None, 0
+    best, iterations, starts_run = None, 0, 0
     for x0 in starts:
+        starts_run += 1
         slack0 = np.zeros(size)
         solution = problem.solver(
             x0=np.concatenate([x0, slack0]), p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
@@ -612,7 +623,8 @@ def fit_region(
             stats=problem.solver.stats(),
         )
     value, x, stats = best
-    params = _from_variables(x[: len(FREE_PARAMETERS)], template)
+    value, x_fit = _polish(problem, x[: len(FREE_PARAMETERS)], data, fixed, lbx, ubx)
+    params = _from_variables(x_fit, template)
     cases = evaluate_fit(params, selected, impactor)
     errors = np.concatenate([[c.rms_error**2 * c.points] for c in cases])
     points = sum(c.points for c in cases)
@@ -629,8 +641,78 @@ def fit_region(
         iterations=iterations,
         wall_time=time.perf_counter() - start_time,
         objective=value,
-        starts=len(starts),
+        starts=starts_run,
     )
+
+
+def _least_squares_cost(
+    problem: FitProblem, x: np.ndarray, data: np.ndarray, fixed: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """Return the fit cost with the optimal slacks, J = |R|^2, its residual vector R and dR/dx.
+
+    R holds sqrt(w) r_i (scaled distance to the median), sqrt(W w) v_i (scaled excess over the corridor,
+    the optimal slack) and sqrt(rho) (x - x_ref); zero-weight padding points drop out.
+    """
+    force, jacobian = problem.force_jacobian(x, data, fixed)
+    force, jacobian = np.asarray(force).ravel(), np.asarray(jacobian)
+    median, lower, upper, scale, weight = data[2:7]
+    above, below = (force - upper) / scale, (lower - force) / scale
+    excess = np.maximum(np.maximum(above, below), 0.0)
+    sign = np.where(excess <= 0.0, 0.0, np.where(above >= below, 1.0, -1.0))
+    root_w, root_sw = np.sqrt(weight), np.sqrt(SLACK_WEIGHT * weight)
+    residuals = np.concatenate(
+        [root_w * (force - median) / scale, root_sw * excess, math.sqrt(REGULARIZATION) * (x - fixed[5:])]
+    )
+    scaled = jacobian / scale[:, None]
+    derivative = np.vstack(
+        [
+            root_w[:, None] * scaled,
+            (root_sw * sign)[:, None] * scaled,
+            math.sqrt(REGULARIZATION) * np.eye(x.size),
+        ]
+    )
+    return float(residuals @ residuals), residuals, derivative
+
+
+def _polish(
+    problem: FitProblem,
+    x: np.ndarray,
+    data: np.ndarray,
+    fixed: np.ndarray,
+    lbx: np.ndarray,
+    ubx: np.ndarray,
+    steps: int = 12,
+) -> tuple[float, np.ndarray]:
+    """Levenberg-Marquardt steps on the least-squares cost from IPOPT's solution (only cost decreases taken).
+
+    IPOPT stops at its tolerance with the slacks pushed off their bound by the barrier; a few steps on the
+    cost with the optimal slacks, inside the bounds and the E1 < E2 ordering, finish the job cheaply.
+    Returns the cost and the parameters.
+    """
+    n = x.size
+    low, high = lbx[:n], ubx[:n]
+    e1, e2 = FREE_PARAMETERS.index("e1"), FREE_PARAMETERS.index("e2")
+    cost, residuals, derivative = _least_squares_cost(problem, x, data, fixed)
+    damping = 1e-3
+    for _ in range(steps):
+        gradient = derivative.T @ residuals
+        # Variables on a bound that the gradient pushes outwards stay there (projected step).
+        free = ~(((x <= low) & (gradient > 0.0)) | ((x >= high) & (gradient < 0.0)))
+        normal = (derivative.T @ derivative)[np.ix_(free, free)]
+        step = np.zeros(n)
+        step[free] = np.linalg.solve(normal + damping * np.diag(np.diag(normal) + 1e-12), -gradient[free])
+        trial = np.clip(x + step, low, high)
+        if trial[e2] - trial[e1] >= MIN_STRAIN_GAP:
+            trial_cost, trial_residuals, trial_derivative = _least_squares_cost(problem, trial, data, fixed)
+            if math.isfinite(trial_cost) and trial_cost < cost:
+                converged = cost - trial_cost <= 1e-10 * cost
+                x, cost, residuals, derivative = trial, trial_cost, trial_residuals, trial_derivative
+                damping = max(damping / 3.0, 1e-9)
+                if converged:
+                    break
+                continue
+        damping *= 4.0
+    return cost, x
 
 
 def _converged_inside(stats: dict, x: np.ndarray, g: np.ndarray, real: np.ndarray) -> bool:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -18,7 +19,17 @@ from pedcert.corridors import (
     published_parameters,
 )
 from pedcert.corridors.cli import demo_fleet_curves
-from pedcert.corridors.fit import FREE_PARAMETERS, _data_blocks, _padded, _to_variables, fit_problem
+from pedcert.corridors.fit import (
+    _BLOCK,
+    FREE_PARAMETERS,
+    _bound,
+    _data_blocks,
+    _least_squares_cost,
+    _padded,
+    _polish,
+    _to_variables,
+    fit_problem,
+)
 from pedcert.corridors.layer_model import layer_config
 from pedcert.corridors.prefit import prefit
 
@@ -137,3 +148,30 @@ def test_grill_needs_chosen_load_cases(demo_corridors):
         fit_region("grill", demo_corridors)
     result = fit_region("grill", demo_corridors, load_cases=["bumper_CL"], restarts=0)
     assert result.region == "grill" and result.parameters.offset == published_parameters("grill").offset
+
+
+def test_restarts_run_only_while_the_fit_leaves_the_corridor(demo_corridors):
+    quick = fit_region("bumper", demo_corridors)
+    assert quick.starts == 1 and quick.inside_fraction == 1.0
+    full = fit_region("bumper", demo_corridors, restart_when_inside=True)
+    assert full.starts == 3
+    # The restarts find nothing better here (the same minimum, to IPOPT's tolerance).
+    assert quick.objective == pytest.approx(full.objective, rel=1e-6)
+
+
+def test_polish_never_raises_the_least_squares_cost(demo_corridors):
+    corridors = [demo_corridors["bonnet_CL"], demo_corridors["bonnet_BC"]]
+    load_block, unload_block = _data_blocks(corridors)
+    n_load = _BLOCK * math.ceil(load_block.shape[1] / _BLOCK)
+    n_unload = _BLOCK // 2 * math.ceil(unload_block.shape[1] / (_BLOCK // 2))
+    problem = fit_problem(n_load, n_unload)
+    data = np.hstack([_padded(load_block, n_load), _padded(unload_block, n_unload)])
+    template = published_parameters("bonnet")
+    x0 = _to_variables(template)
+    fixed = np.concatenate([[template.offset], layer_config("bonnet"), x0])
+    low = np.array([_bound(n, 0) for n in FREE_PARAMETERS] + [0.0] * problem.size)
+    high = np.array([_bound(n, 1) for n in FREE_PARAMETERS] + [np.inf] * problem.size)
+    before = _least_squares_cost(problem, x0, data, fixed)[0]
+    after, x = _polish(problem, x0, data, fixed, low, high)
+    assert after < before and np.all((x >= low[:7]) & (x <= high[:7]))
+    assert after == pytest.approx(_least_squares_cost(problem, x, data, fixed)[0], rel=1e-12)
