@@ -155,10 +155,16 @@ def _three_slopes(
         values @ values - 2.0 * np.einsum("kc,kc->k", coef, rhs) + np.einsum("kc,kcd,kd->k", coef, gram, coef)
     )
     slopes = np.cumsum(coef, axis=1)
+    keep = np.all(slopes >= 0.0, axis=1)
     candidates = [
-        (float(c), (*map(float, t), float(knots[a]), float(knots[b])))
-        for c, t, a, b in zip(cost, slopes, i, j, strict=True)
-        if np.all(t >= 0.0)
+        (c, (t1, t2, t3, e1, e2))
+        for c, (t1, t2, t3), e1, e2 in zip(
+            cost[keep].tolist(),
+            slopes[keep].tolist(),
+            knots[i[keep]].tolist(),
+            knots[j[keep]].tolist(),
+            strict=True,
+        )
     ]
     # E2 beyond the data: two slopes only.
     e2 = float(min(max(default_e2, reach), 0.98))
