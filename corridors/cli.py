@@ -213,5 +213,5 @@ def demo(out_dir: Path, context: dict[str, object]) -> str:
     return (
         f"{len(corridors)} corridors of the synthetic demo fleet, {len(fits)} regions fitted in "
         f"{seconds:.1f} s "
-        f"(worst RMS {worst:.1%} of peak, >= {inside:.0%} inside); gv_foam.k, corridors_fit.png"
+        f"(worst RMS {worst:.1%} of peak, worst inside fraction {inside:.0%}); gv_foam.k, corridors_fit.png"
     )
