@@ -12,6 +12,7 @@ posture's inverse kinematics at most twice whatever the number of cases.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import csv
 import functools
 import hashlib
@@ -47,6 +48,7 @@ __all__ = [
     "impact_case_params",
     "load_matrix",
     "run_impact_case",
+    "run_impact_sweep",
     "run_matrix",
     "save_impact_result",
 ]
@@ -404,6 +406,38 @@ def check_run_folder(folder: Path) -> str | None:
     return None
 
 
+def run_impact_sweep(
+    cases: Sequence[Case],
+    out_dir: str | os.PathLike[str],
+    *,
+    description: str,
+    executor: cf.Executor | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    mismatch: str = "error",
+) -> SweepResult:
+    """Run impact cases through :func:`~pedcert.impact.sweep.run_sweep` with the impact callbacks.
+
+    Every study (matrix, sensitivity, uncertainty) runs its cases with :func:`run_impact_case`, saves them as
+    run folders (:func:`save_impact_result`) and checks finished ones with :func:`check_run_folder`; this
+    keeps the three together. The other arguments are those of ``run_sweep``.
+    """
+    return run_sweep(
+        run_impact_case,
+        cases,
+        out_dir,
+        save=save_impact_result,
+        executor=executor,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        description=description,
+        mismatch=mismatch,
+        check=check_run_folder,
+    )
+
+
 @dataclass(frozen=True)
 class MatrixRow:
     """One case of the matrix in edge units (None where the case failed or the head never hit).
@@ -630,18 +664,15 @@ def run_matrix(
                 settings,
             )
             cases.append(case)
-    sweep = run_sweep(
-        run_impact_case,
+    sweep = run_impact_sweep(
         cases,
         out,
-        save=save_impact_result,
+        description="load cases",
         executor=executor,
         scheduler=scheduler,
         workers=workers,
         progress=progress,
-        description="load cases",
         mismatch=mismatch,
-        check=check_run_folder,
     )
     result = _collect(out, [(c.params["vehicle"], c.params["speed_kmh"]) for c in cases], sweep)
     _write_tables(out, result.rows)

@@ -36,12 +36,10 @@ from pedcert.impact.matrix import (
     _row_from_summary,
     case_key,
     check_options,
-    check_run_folder,
     impact_case,
-    run_impact_case,
-    save_impact_result,
+    run_impact_sweep,
 )
-from pedcert.impact.sweep import Case, SweepResult, run_sweep
+from pedcert.impact.sweep import Case, SweepResult
 
 __all__ = ["SensitivityResult", "SensitivityRow", "Variation", "parse_variation", "run_sensitivity"]
 
@@ -247,17 +245,14 @@ def run_sensitivity(
             label = variation.label(value)
             suffix = re.sub(r"[^A-Za-z0-9._=+-]", "-", f"{variation.name}={label}")
             add(variation.name, label, _varied(base, case_key(vehicle, speed_kmh, suffix), variation, value))
-    sweep = run_sweep(
-        run_impact_case,
+    sweep = run_impact_sweep(
         cases,
         out,
-        save=save_impact_result,
+        description="sensitivity cases",
         executor=executor,
         scheduler=scheduler,
         workers=workers,
         progress=progress,
-        description="sensitivity cases",
-        check=check_run_folder,
     )
     failures = {o.key: o.error for o in sweep.failures}
     rows: list[SensitivityRow] = []

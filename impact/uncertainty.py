@@ -41,12 +41,10 @@ from pedcert.impact.matrix import (
     PostureSpec,
     _row_from_summary,
     case_key,
-    check_run_folder,
     impact_case,
-    run_impact_case,
-    save_impact_result,
+    run_impact_sweep,
 )
-from pedcert.impact.sweep import SweepResult, run_sweep
+from pedcert.impact.sweep import SweepResult
 
 __all__ = ["HctDistribution", "PostureTolerances", "UncertaintyResult", "run_uncertainty", "sample_postures"]
 
@@ -224,17 +222,14 @@ def run_uncertainty(
         )
         for k, spec in enumerate(samples)
     ]
-    sweep = run_sweep(
-        run_impact_case,
+    sweep = run_impact_sweep(
         cases,
         out,
-        save=save_impact_result,
+        description="posture samples",
         executor=executor,
         scheduler=scheduler,
         workers=workers,
         progress=progress,
-        description="posture samples",
-        check=check_run_folder,
     )
     hcts: list[float | None] = []
     failed = {o.key for o in sweep.failures}
