@@ -29,27 +29,30 @@ from pedcert.impact.uncertainty import HctDistribution, sample_postures
 FAST = CaseSettings(options={"stop_after_head_impact": 0.005})
 
 
+def _matrix_args(out, *extra):
+    return [
+        "matrix",
+        "--vehicles",
+        "FC",
+        "--speeds-kmh",
+        "40",
+        "50",
+        "-o",
+        str(out),
+        "--workers",
+        "2",
+        "--no-progress",
+        "--stop-after-head-impact-ms",
+        "5",
+        *extra,
+    ]
+
+
 @pytest.fixture(scope="module")
 def matrix(tmp_path_factory):
     """FC at 40 and 50 km/h through the command line, on two local workers."""
     out = tmp_path_factory.mktemp("matrix")
-    code = cli.main(
-        [
-            "matrix",
-            "--vehicles",
-            "FC",
-            "--speeds-kmh",
-            "40",
-            "50",
-            "-o",
-            str(out),
-            "--workers",
-            "2",
-            "--no-progress",
-            "--stop-after-head-impact-ms",
-            "5",
-        ]
-    )
+    code = cli.main(_matrix_args(out))
     assert code == 0
     return out
 
@@ -292,25 +295,6 @@ def test_a_solved_posture_travels_as_payload_named_by_its_digest(tmp_path):
     np.testing.assert_allclose(load_posture(tmp_path / "posture.json").q, solved.q, atol=1e-12)
     with pytest.raises(ImpactInputError, match="released targets"):
         PostureSpec("THUMS", 3, released=("nope",))
-
-
-def _matrix_args(out, *extra):
-    return [
-        "matrix",
-        "--vehicles",
-        "FC",
-        "--speeds-kmh",
-        "40",
-        "50",
-        "-o",
-        str(out),
-        "--workers",
-        "2",
-        "--no-progress",
-        "--stop-after-head-impact-ms",
-        "5",
-        *extra,
-    ]
 
 
 def test_rerun_over_damaged_case_folders_computes_them_again_with_a_warning(matrix, tmp_path, capsys):
