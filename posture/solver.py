@@ -37,22 +37,29 @@ search. It starts from a planar first guess (hip, knee, ankle, shoulder and elbo
 targets) or from a warm start, and stops once every constraint row is below 0.01 mm / 0.0025 deg and the
 stance tier changes by less than 0.1 % per iteration. The working model copy and its data are created once
 per pedestrian and reused; a step only rewrites the stretched translations.
+
+Code: :func:`solve_posture` composes three parts, in this order in the file: input normalisation
+(``_normalise_inputs``: checks, start point, residual structure), the bounded Levenberg-Marquardt loop
+(``_levenberg_marquardt``: pure numerics on callables; ``_PostureVariables`` maps ``(q, scales)`` to its
+bounded coordinates), and limit reporting (``_active_limits``, ``_shortfall_error``).
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 import time
 import weakref
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 import pinocchio as pin
 
 from pedcert.posture.conventions import TARGET_DEFINITIONS
 from pedcert.posture.errors import PostureInputError, PostureSolverError, TargetsNotMetError
-from pedcert.posture.pedestrian import SCALE_AXES, SCALE_GROUPS, Pedestrian
+from pedcert.posture.pedestrian import SCALE_AXES, SCALE_FACTOR_LIMITS, SCALE_GROUPS, Pedestrian
 from pedcert.posture.result import PostureResult, shortfall_message
 from pedcert.posture.targets import LENGTH_TARGETS, TARGET_COLUMNS, PostureTargets
 
@@ -72,6 +79,8 @@ _GROUPS = tuple(SCALE_GROUPS)
 _AXES = tuple(SCALE_AXES[g] for g in _GROUPS)
 #: Joints regularised harder towards neutral: the spine and neck share the trunk lean.
 _SPINE_PREFIXES = ("middle_lumbar", "middle_thoracic", "middle_cervical")
+#: A state of :func:`_levenberg_marquardt` (for the posture: ``(q, scales)``).
+_State = TypeVar("_State")
 
 
 @dataclass(frozen=True)
@@ -99,15 +108,44 @@ class SolverOptions:
     regularization: float = 1.0
 
     def __post_init__(self) -> None:
-        lo, hi = self.scale_bounds
+        try:
+            lo, hi = self.scale_bounds
+        except (TypeError, ValueError):
+            lo = hi = None
+        if not (_is_finite_real(lo) and _is_finite_real(hi)):
+            raise PostureInputError(
+                f"scale_bounds {self.scale_bounds!r} must be a pair (low, high) of finite numbers, "
+                "e.g. (0.92, 1.08) (the default)"
+            )
         if not 0.5 < lo <= 1.0 <= hi < 1.5:
             raise PostureInputError(
                 f"scale_bounds {self.scale_bounds} must satisfy 0.5 < low <= 1 <= high < 1.5"
             )
-        if self.tolerance_mm <= 0 or self.tolerance_deg <= 0:
-            raise PostureInputError("tolerance_mm and tolerance_deg must be positive")
+        tolerances = (self.tolerance_mm, self.tolerance_deg)
+        if not all(_is_finite_real(t) and t > 0 for t in tolerances):
+            raise PostureInputError(
+                "tolerance_mm and tolerance_deg must be positive (finite numbers), got "
+                f"tolerance_mm={self.tolerance_mm!r}, tolerance_deg={self.tolerance_deg!r}; "
+                "the defaults are 2.0 mm and 0.5 deg"
+            )
+        if not isinstance(self.max_iterations, numbers.Integral) or isinstance(self.max_iterations, bool):
+            raise PostureInputError(
+                f"max_iterations={self.max_iterations!r} must be an integer, e.g. 200 (the default)"
+            )
         if self.max_iterations < 1:
-            raise PostureInputError(f"max_iterations={self.max_iterations} must be at least 1")
+            raise PostureInputError(
+                f"max_iterations={self.max_iterations} must be at least 1 (the default is 200)"
+            )
+        if not _is_finite_real(self.regularization) or self.regularization < 0:
+            raise PostureInputError(
+                f"regularization={self.regularization!r} must be a finite number >= 0 "
+                "(a multiplier of the natural-stance weights; 1.0, the default, keeps the documented ones)"
+            )
+
+
+def _is_finite_real(value: object) -> bool:
+    """Whether ``value`` is a finite real number (a bool is not)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 _WORKING: weakref.WeakKeyDictionary[Pedestrian, list] = weakref.WeakKeyDictionary()
@@ -440,12 +478,235 @@ class _Problem:
         return r, full
 
 
+# --- 1. Input normalisation -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    """The validated inputs of one solve and its starting point.
+
+    Attributes
+    ----------
+    targets : PostureTargets
+        The row to meet.
+    pedestrian : Pedestrian
+        The model to position.
+    options : SolverOptions
+        Tolerances, bounds, iterations.
+    fixed : dict[str, float]
+        The fixed scale factors as the caller gave them (the shortfall message repeats them).
+    free : tuple[str, ...]
+        The free scale groups, in the order of :data:`~pedcert.posture.pedestrian.SCALE_GROUPS`.
+    problem : _Problem
+        The residual structure of these targets, free groups and weights.
+    q : np.ndarray
+        Start configuration, joints within their limits, shape (nq,).
+    scales : np.ndarray
+        Start factors of every group (fixed ones set, free ones within ``options.scale_bounds``).
+    """
+
+    targets: PostureTargets
+    pedestrian: Pedestrian
+    options: SolverOptions
+    fixed: dict[str, float]
+    free: tuple[str, ...]
+    problem: _Problem
+    q: np.ndarray
+    scales: np.ndarray
+
+
 def _check_targets(targets: PostureTargets) -> None:
+    """Raise :class:`PostureInputError` unless ``targets`` is a :class:`PostureTargets`."""
     if not isinstance(targets, PostureTargets):
         raise PostureInputError(
             "targets must be a PostureTargets (from posture_targets() or read_targets_csv()), "
             f"got {type(targets).__name__}"
         )
+
+
+def _check_options(options: SolverOptions | None) -> SolverOptions:
+    """Return the options (the defaults for None); their values are checked by :class:`SolverOptions`.
+
+    Raises
+    ------
+    PostureInputError
+        For anything but a :class:`SolverOptions` or None.
+    """
+    if options is None:
+        return SolverOptions()
+    if not isinstance(options, SolverOptions):
+        raise PostureInputError(
+            f"options must be a SolverOptions, got {type(options).__name__}; "
+            "build one with e.g. SolverOptions(tolerance_mm=2.0, max_iterations=200)"
+        )
+    return options
+
+
+def _check_pedestrian(pedestrian: Pedestrian | None) -> Pedestrian:
+    """Return the pedestrian (``Pedestrian.load()`` for None).
+
+    Raises
+    ------
+    PostureInputError
+        For anything but a :class:`Pedestrian` or None.
+    """
+    if pedestrian is None:
+        return Pedestrian.load()
+    if not isinstance(pedestrian, Pedestrian):
+        raise PostureInputError(
+            f"pedestrian must be a Pedestrian, got {type(pedestrian).__name__}; "
+            "use Pedestrian.load() (optionally .with_scale_factors(...)), or pass None for the default"
+        )
+    return pedestrian
+
+
+def _check_fixed(fixed_scale_factors: Mapping[str, float] | None) -> dict[str, float]:
+    """Return the fixed scale factors as a dict, every group known and every factor a valid length ratio.
+
+    Raises
+    ------
+    PostureInputError
+        For something that is not a mapping, an unknown group (the message lists the groups), or a factor
+        that is not a number within :data:`~pedcert.posture.pedestrian.SCALE_FACTOR_LIMITS`.
+    """
+    try:
+        fixed = dict(fixed_scale_factors or {})
+    except (TypeError, ValueError):
+        raise PostureInputError(
+            f"fixed_scale_factors must be a mapping of scale group to factor, got "
+            f"{type(fixed_scale_factors).__name__}; e.g. {{'thigh': 1.0}}"
+        ) from None
+    unknown = sorted(set(fixed) - set(_GROUPS))
+    if unknown:
+        raise PostureInputError(
+            f"unknown scale group(s) {unknown} in fixed_scale_factors; groups are {list(_GROUPS)}"
+        )
+    lo, hi = SCALE_FACTOR_LIMITS
+    for group, value in fixed.items():
+        try:
+            factor = float(value)
+        except (TypeError, ValueError):
+            factor = math.nan
+        if not (math.isfinite(factor) and lo <= factor <= hi):
+            raise PostureInputError(
+                f"fixed scale factor {group}={value!r} must be a number within {lo} <= factor <= {hi}; "
+                "factors are ratios to the loaded model's segment lengths (1.0 = unscaled)"
+            )
+    return fixed
+
+
+def _start(
+    pedestrian: Pedestrian, targets: PostureTargets, warm_start: PostureResult | np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the start configuration and scale factors (every group): warm start or planar first guess.
+
+    Raises
+    ------
+    PostureInputError
+        For a warm start of another model's size, non-finite values, or neither a result nor an array.
+    """
+    scales = np.array([pedestrian.scale_factors[g] for g in _GROUPS], dtype=float)
+    nq = pedestrian.model.nq
+    if isinstance(warm_start, PostureResult):
+        q = np.array(warm_start.q, dtype=float)
+        scales = np.array([warm_start.scale_factors[g] for g in _GROUPS], dtype=float)
+        if q.shape != (nq,):
+            raise PostureInputError(
+                f"warm start q has shape {q.shape}, expected ({nq},); warm-start from a result solved on "
+                "this pedestrian's model"
+            )
+    elif warm_start is not None:
+        try:
+            array = np.asarray(warm_start, dtype=float)
+        except (TypeError, ValueError):
+            raise PostureInputError(
+                f"warm_start must be a PostureResult or a configuration of shape ({nq},), got "
+                f"{type(warm_start).__name__}; pass a previous result, pedestrian.neutral(), or None"
+            ) from None
+        q = np.array(pedestrian.check_configuration(array), dtype=float)
+    else:
+        q = _initial_guess(pedestrian, targets, pedestrian.neutral())
+    return q, scales
+
+
+def _initial_guess(pedestrian: Pedestrian, targets: PostureTargets, q: np.ndarray) -> np.ndarray:
+    """Planar first guess from the angle targets: hip, knee and ankle flexion, shoulder and elbow flexion.
+
+    In the model all ``*_hip_Z``, ``*_shoulder_Z`` and ``*_elbow_Z`` joints flex forward about the body's
+    lateral axis, ``*_knee_Z`` flexes the shank backwards, and ``*_ankle_Z = knee - hip`` keeps the sole
+    level. The free-flyer then puts the soles on z = 0 and AC at x = y = 0.
+    """
+    model = pedestrian.model
+    values = {name: math.degrees(v) for name, v in targets.values.items() if name not in LENGTH_TARGETS}
+    q = q.copy()
+
+    def put(joint: str, angle_deg: float) -> None:
+        j = model.getJointId(joint)
+        idx = model.joints[j].idx_q
+        q[idx] = np.clip(
+            math.radians(angle_deg), model.lowerPositionLimit[idx], model.upperPositionLimit[idx]
+        )
+
+    for side, thigh, knee, arm, elbow in (("right", "K", "G", "T", "V"), ("left", "M", "H", "U", "W")):
+        hip = values.get(thigh, 90.0) - 90.0
+        flexion = 180.0 - values.get(knee, 180.0)
+        put(f"{side}_hip_Z", hip)
+        put(f"{side}_knee_Z", flexion)
+        put(f"{side}_ankle_Z", flexion - hip)
+        put(f"{side}_shoulder_Z", values.get(arm, 90.0) - 90.0)
+        put(f"{side}_elbow_Z", 180.0 - values.get(elbow, 180.0))
+    marks = pedestrian.landmarks(q)
+    shift = -np.array([marks["AC"][0], marks["AC"][1], 0.5 * (marks["heel_R"][2] + marks["heel_L"][2])])
+    q[:3] += model.jointPlacements[1].rotation.T @ shift
+    return q
+
+
+def _normalise_inputs(
+    targets: PostureTargets,
+    pedestrian: Pedestrian | None,
+    fixed_scale_factors: Mapping[str, float] | None,
+    warm_start: PostureResult | np.ndarray | None,
+    options: SolverOptions | None,
+) -> _Inputs:
+    """Validate the arguments of :func:`solve_posture` and set up its start point and residual structure.
+
+    Parameters
+    ----------
+    targets, pedestrian, fixed_scale_factors, warm_start, options
+        As for :func:`solve_posture`.
+
+    Returns
+    -------
+    _Inputs
+        The checked inputs; the start has the fixed factors set, the free factors clamped to
+        ``options.scale_bounds`` and the joints clipped to their limits.
+
+    Raises
+    ------
+    PostureInputError
+        For invalid targets, options, pedestrian, factors or warm start (the message says what was wrong,
+        the value, and what to pass instead).
+    """
+    _check_targets(targets)
+    options = _check_options(options)
+    fixed = _check_fixed(fixed_scale_factors)
+    pedestrian = _check_pedestrian(pedestrian)
+    q, scales = _start(pedestrian, targets, warm_start)
+    for group, value in fixed.items():
+        scales[_GROUPS.index(group)] = float(value)
+    lo_s, hi_s = options.scale_bounds
+    free = tuple(g for g in _GROUPS if g not in fixed)
+    for group in free:
+        i = _GROUPS.index(group)
+        scales[i] = min(max(scales[i], lo_s), hi_s)
+    problem = _problem_for(pedestrian, targets, free, options.regularization)
+    q = np.clip(
+        q, np.r_[np.full(7, -np.inf), problem.lower[6:]], np.r_[np.full(7, np.inf), problem.upper[6:]]
+    )
+    return _Inputs(targets, pedestrian, options, fixed, free, problem, q, scales)
+
+
+# --- 2. Bounded Levenberg-Marquardt ----------------------------------------------------------------------
 
 
 def _penalty_step(
@@ -485,36 +746,293 @@ def _penalty_step(
     return delta
 
 
-def _initial_guess(pedestrian: Pedestrian, targets: PostureTargets, q: np.ndarray) -> np.ndarray:
-    """Planar first guess from the angle targets: hip, knee and ankle flexion, shoulder and elbow flexion.
+@dataclass(frozen=True)
+class _Run(Generic[_State]):
+    """Outcome of :func:`_levenberg_marquardt`.
 
-    In the model all ``*_hip_Z``, ``*_shoulder_Z`` and ``*_elbow_Z`` joints flex forward about the body's
-    lateral axis, ``*_knee_Z`` flexes the shank backwards, and ``*_ankle_Z = knee - hip`` keeps the sole
-    level. The free-flyer then puts the soles on z = 0 and AC at x = y = 0.
+    Attributes
+    ----------
+    state : _State
+        The last accepted state (the start if no step was accepted).
+    residual : np.ndarray
+        The weighted residual at ``state`` (constraint rows first).
+    iterations : int
+        Iterations run (the last one may have found no descent).
+    merits : tuple[float, ...]
+        The merit ``|rho|^2 / 2 + |c|^2 / (2 eps)`` at the start and after every accepted step (decreasing).
+    stop : str
+        Why the loop ended: "converged" (constraints met, stance tier settled), "stalled" (negligible
+        decrease or step), "no_descent" (the line search found no decrease) or "max_iterations".
     """
-    model = pedestrian.model
-    values = {name: math.degrees(v) for name, v in targets.values.items() if name not in LENGTH_TARGETS}
-    q = q.copy()
 
-    def put(joint: str, angle_deg: float) -> None:
-        j = model.getJointId(joint)
-        idx = model.joints[j].idx_q
-        q[idx] = np.clip(
-            math.radians(angle_deg), model.lowerPositionLimit[idx], model.upperPositionLimit[idx]
-        )
+    state: _State
+    residual: np.ndarray
+    iterations: int
+    merits: tuple[float, ...]
+    stop: str
 
-    for side, thigh, knee, arm, elbow in (("right", "K", "G", "T", "V"), ("left", "M", "H", "U", "W")):
-        hip = values.get(thigh, 90.0) - 90.0
-        flexion = 180.0 - values.get(knee, 180.0)
-        put(f"{side}_hip_Z", hip)
-        put(f"{side}_knee_Z", flexion)
-        put(f"{side}_ankle_Z", flexion - hip)
-        put(f"{side}_shoulder_Z", values.get(arm, 90.0) - 90.0)
-        put(f"{side}_elbow_Z", 180.0 - values.get(elbow, 180.0))
-    marks = pedestrian.landmarks(q)
-    shift = -np.array([marks["AC"][0], marks["AC"][1], 0.5 * (marks["heel_R"][2] + marks["heel_L"][2])])
-    q[:3] += model.jointPlacements[1].rotation.T @ shift
-    return q
+
+def _levenberg_marquardt(
+    residuals: Callable[[_State, bool], tuple[np.ndarray, np.ndarray | None]],
+    coordinates: Callable[[_State], np.ndarray],
+    retract: Callable[[_State, np.ndarray], _State],
+    start: _State,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    n_constraints: int,
+    *,
+    max_iterations: int,
+    eps: float = _CONSTRAINT_EPS,
+    damping: float = _DAMPING,
+    max_step: float = _MAX_STEP,
+    constraint_done: float = _CONSTRAINT_DONE,
+    stance_done: float = _STANCE_DONE,
+) -> _Run[_State]:
+    """Minimise ``|rho|^2 / 2 + |c|^2 / (2 eps)`` within bounds: damped Gauss-Newton steps, line search.
+
+    Each iteration takes a :func:`_penalty_step` (variables on a bound it would cross frozen), shortens it to
+    at most ``max_step`` in any variable, clips it to the bounds and halves it until the merit decreases
+    (:func:`_line_search`).
+
+    Parameters
+    ----------
+    residuals : callable
+        ``residuals(state, jacobian)``: the weighted residual ``r = [c; rho]`` (constraint rows first) and,
+        if ``jacobian``, its Jacobian with respect to the coordinates (else None).
+    coordinates : callable
+        ``coordinates(state)``: the bounded coordinates ``x`` of a state, shape (n,).
+    retract : callable
+        ``retract(state, delta)``: the state at ``x + delta``, projected onto the bounds.
+    start : _State
+        Start state.
+    lower, upper : np.ndarray
+        Bounds of ``x``, shape (n,); +-inf for none.
+    n_constraints : int
+        Number of constraint rows ``c`` at the head of the residual.
+    max_iterations : int
+        Largest number of iterations (at least 1).
+    eps, damping, max_step : float
+        Weight of the stance tier relative to the constraints, proximal damping of the stance tier, and
+        largest change of any variable in one iteration.
+    constraint_done, stance_done : float
+        Converged when every constraint row is below ``constraint_done`` and ``|rho|^2`` changed by at
+        most ``stance_done`` times itself in the last iteration.
+
+    Returns
+    -------
+    _Run
+        Final state and residual, iterations, merit history and the reason for stopping.
+
+    Raises
+    ------
+    PostureSolverError
+        If the residual at the start of an iteration is not finite.
+    """
+    nc = n_constraints
+
+    def merit(r: np.ndarray) -> float:
+        return 0.5 * float(r[nc:] @ r[nc:]) + 0.5 / eps * float(r[:nc] @ r[:nc])
+
+    state = start
+    r, jac = residuals(state, True)
+    current = merit(r)
+    merits = [current]
+    stance = 0.5 * float(r[nc:] @ r[nc:])
+    iterations, stop = 0, "max_iterations"
+    for iterations in range(1, max_iterations + 1):
+        if not np.isfinite(current):
+            raise PostureSolverError(f"non-finite residual at iteration {iterations}")
+        assert jac is not None
+        x = coordinates(state)
+        at_lo = x - lower <= 1e-12
+        at_hi = upper - x <= 1e-12
+        delta = _penalty_step(jac[:nc], jac[nc:], r[:nc], r[nc:], damping, eps, at_lo, at_hi)
+        # Trust region (largest change per variable), then projection onto the bounds.
+        delta *= min(1.0, max_step / max(float(np.max(np.abs(delta))), 1e-300))
+        delta = np.clip(x + delta, lower, upper) - x
+        found = _line_search(residuals, retract, merit, state, delta, current)
+        if found is None:
+            stop = "no_descent"
+            break
+        trial, new_merit, alpha = found
+        decrease = current - new_merit
+        state, current = trial, new_merit
+        merits.append(current)
+        r, jac = residuals(state, True)
+        if decrease <= 1e-12 * current or alpha * np.max(np.abs(delta)) < 1e-10:
+            stop = "stalled"
+            break
+        # Converged enough: constraints far inside tolerance, the stance tier no longer changing.
+        stance_new = 0.5 * float(r[nc:] @ r[nc:])
+        settled = abs(stance - stance_new) <= stance_done * stance_new
+        if np.max(np.abs(r[:nc])) < constraint_done and settled:
+            stop = "converged"
+            break
+        stance = stance_new
+    return _Run(state, r, iterations, tuple(merits), stop)
+
+
+def _line_search(
+    residuals: Callable[[_State, bool], tuple[np.ndarray, np.ndarray | None]],
+    retract: Callable[[_State, np.ndarray], _State],
+    merit: Callable[[np.ndarray], float],
+    state: _State,
+    delta: np.ndarray,
+    current: float,
+) -> tuple[_State, float, float] | None:
+    """Backtrack along ``delta``: halve it (up to 10 times) until the merit drops below ``current``.
+
+    Parameters
+    ----------
+    residuals, retract : callable
+        As for :func:`_levenberg_marquardt`.
+    merit : callable
+        Merit of a residual vector.
+    state : _State
+        Current state.
+    delta : np.ndarray
+        Full step in the coordinates.
+    current : float
+        Merit at ``state``.
+
+    Returns
+    -------
+    tuple or None
+        ``(new state, its merit, step fraction)``, or None if no fraction decreases the merit.
+    """
+    alpha = 1.0
+    for _ in range(10):
+        trial = retract(state, alpha * delta)
+        r_new, _ = residuals(trial, False)
+        new_merit = merit(r_new)
+        if np.isfinite(new_merit) and new_merit < current:
+            return trial, new_merit, alpha
+        alpha *= 0.5
+    return None
+
+
+class _PostureVariables:
+    """The unknowns of a posture solve for :func:`_levenberg_marquardt`.
+
+    A state is ``(q, scales)`` (configuration, factors of every group); its coordinates are
+    ``x = (free-flyer twist [6], joint angles, free scale factors)``, the twist zero at the state itself
+    (unbounded), the others bounded by the joint limits and ``scale_bounds``.
+    """
+
+    def __init__(self, problem: _Problem, free: tuple[str, ...], scale_bounds: tuple[float, float]) -> None:
+        self.problem = problem
+        self.free_idx = np.array([_GROUPS.index(g) for g in free], dtype=int)
+        self.scale_bounds = scale_bounds
+        lo_s, hi_s = scale_bounds
+        self.lower = np.concatenate([problem.lower, np.full(len(free), lo_s)])
+        self.upper = np.concatenate([problem.upper, np.full(len(free), hi_s)])
+
+    def residuals(
+        self, state: tuple[np.ndarray, np.ndarray], jacobian: bool
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Return the weighted residual (and Jacobian) of :meth:`_Problem.evaluate` at ``state``."""
+        q, scales = state
+        return self.problem.evaluate(q, scales, jacobian=jacobian)
+
+    def coordinates(self, state: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """Return the bounded coordinates of ``state``, shape (nv + free groups,)."""
+        q, scales = state
+        nv = self.problem.nv
+        x = np.zeros(nv + len(self.free_idx))
+        x[6:nv] = q[7:]
+        x[nv:] = scales[self.free_idx]
+        return x
+
+    def retract(
+        self, state: tuple[np.ndarray, np.ndarray], delta: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Return the state moved by ``delta`` (``pin.integrate`` for q), joints and factors clipped."""
+        q, scales = state
+        problem, nv = self.problem, self.problem.nv
+        q_new = pin.integrate(problem.model, q, delta[:nv])
+        q_new[7:] = np.clip(q_new[7:], problem.lower[6:], problem.upper[6:])
+        s_new = scales.copy()
+        s_new[self.free_idx] = np.clip(scales[self.free_idx] + delta[nv:], *self.scale_bounds)
+        return q_new, s_new
+
+
+# --- 3. Limit reporting ----------------------------------------------------------------------------------
+
+
+def _active_limits(
+    joint_names: Sequence[str],
+    angles: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    free_scales: Mapping[str, float],
+    scale_bounds: tuple[float, float],
+) -> tuple[str, ...]:
+    """Return the joint limits and scale bounds a solution lies on (within 1e-9), by name.
+
+    Parameters
+    ----------
+    joint_names : Sequence[str]
+        Joint names, one per angle.
+    angles, lower, upper : np.ndarray
+        Joint angles and their limits [rad], shape (joints,).
+    free_scales : Mapping[str, float]
+        The free scale factors by group (fixed ones are not bounds).
+    scale_bounds : tuple[float, float]
+        Bounds of the free scale factors [-].
+
+    Returns
+    -------
+    tuple[str, ...]
+        ``"<joint> at lower|upper limit <deg> deg"`` for each joint on a limit, in joint order, then
+        ``"scale <group> at bound <factor>"`` for each factor on a bound.
+    """
+    limits = [
+        f"{name} at {'lower' if angle - lo <= 1e-9 else 'upper'} limit "
+        f"{math.degrees(lo if angle - lo <= 1e-9 else hi):.0f} deg"
+        for name, angle, lo, hi in zip(joint_names, angles, lower, upper, strict=True)
+        if angle - lo <= 1e-9 or hi - angle <= 1e-9
+    ]
+    lo_s, hi_s = scale_bounds
+    limits += [
+        f"scale {group} at bound {value:.3f}"
+        for group, value in free_scales.items()
+        if not lo_s + 1e-9 < value < hi_s - 1e-9
+    ]
+    return tuple(limits)
+
+
+def _shortfall_error(
+    result: PostureResult, limits: Sequence[str], fixed: Mapping[str, float]
+) -> TargetsNotMetError | None:
+    """Return the error for a result with targets out of tolerance, or None if every target is met.
+
+    Parameters
+    ----------
+    result : PostureResult
+        The best posture found.
+    limits : Sequence[str]
+        The active limits (:func:`_active_limits`), named in the message as the ones that bind.
+    fixed : Mapping[str, float]
+        The fixed scale factors, named in the message (they may be why a target is out of reach).
+
+    Returns
+    -------
+    TargetsNotMetError or None
+        Message: each missed target (worst first) with requested, reachable and shortfall, then the limits
+        and fixed factors; ``shortfalls`` by target, and ``result`` kept for inspection.
+    """
+    missed = tuple(res for res in result.residuals if not res.ok)
+    if not missed:
+        return None
+    extra = f"; limits reached: {', '.join(limits)}" if limits else ""
+    if fixed:
+        extra += f"; fixed scale factors {fixed}"
+    return TargetsNotMetError(
+        shortfall_message(result.targets, missed, extra),
+        result.targets,
+        {res.name: (res.requested, res.achieved, res.residual) for res in missed},
+        result,
+    )
 
 
 def solve_posture(
@@ -556,135 +1074,47 @@ def solve_posture(
     PostureSolverError
         If the residuals become non-finite.
     PostureInputError
-        For invalid targets, factors or warm start.
+        For invalid targets, factors, warm start or options.
     """
     start = time.perf_counter()
-    _check_targets(targets)
-    options = SolverOptions() if options is None else options
-    pedestrian = Pedestrian.load() if pedestrian is None else pedestrian
-    scales = np.array([pedestrian.scale_factors[g] for g in _GROUPS], dtype=float)
-    if isinstance(warm_start, PostureResult):
-        q = np.array(warm_start.q, dtype=float)
-        scales = np.array([warm_start.scale_factors[g] for g in _GROUPS], dtype=float)
-        if q.shape != (pedestrian.model.nq,):
-            raise PostureInputError(f"warm start q has shape {q.shape}, expected ({pedestrian.model.nq},)")
-    elif warm_start is not None:
-        q = np.array(pedestrian.check_configuration(warm_start), dtype=float)
-    else:
-        q = _initial_guess(pedestrian, targets, pedestrian.neutral())
-    fixed = dict(fixed_scale_factors or {})
-    unknown = sorted(set(fixed) - set(_GROUPS))
-    if unknown:
-        raise PostureInputError(
-            f"unknown scale group(s) {unknown} in fixed_scale_factors; groups are {list(_GROUPS)}"
+    inputs = _normalise_inputs(targets, pedestrian, fixed_scale_factors, warm_start, options)
+    problem, options = inputs.problem, inputs.options
+    variables = _PostureVariables(problem, inputs.free, options.scale_bounds)
+    try:
+        run = _levenberg_marquardt(
+            variables.residuals,
+            variables.coordinates,
+            variables.retract,
+            (inputs.q, inputs.scales),
+            variables.lower,
+            variables.upper,
+            problem.n_constraints,
+            max_iterations=options.max_iterations,
         )
-    for group, value in fixed.items():
-        scales[_GROUPS.index(group)] = float(value)
-    lo_s, hi_s = options.scale_bounds
-    free = tuple(g for g in _GROUPS if g not in fixed)
-    for group in free:
-        i = _GROUPS.index(group)
-        scales[i] = min(max(scales[i], lo_s), hi_s)
-    problem = _problem_for(pedestrian, targets, free, options.regularization)
-    q = np.clip(
-        q, np.r_[np.full(7, -np.inf), problem.lower[6:]], np.r_[np.full(7, np.inf), problem.upper[6:]]
+    except PostureSolverError as error:
+        raise PostureSolverError(f"{targets.label}: {error}") from None
+    q, scales = run.state
+    free_scales = {group: scales[_GROUPS.index(group)] for group in inputs.free}
+    limits = _active_limits(
+        problem.joint_names[6:],
+        q[7:],
+        problem.lower[6:],
+        problem.upper[6:],
+        free_scales,
+        options.scale_bounds,
     )
-    free_idx = np.array([_GROUPS.index(g) for g in free], dtype=int)
-    lower = np.concatenate([problem.lower, np.full(len(free), lo_s)])
-    upper = np.concatenate([problem.upper, np.full(len(free), hi_s)])
-    nv = problem.nv
-
-    def unpack(q: np.ndarray, scales: np.ndarray) -> np.ndarray:
-        x = np.zeros(nv + len(free))
-        x[6:nv] = q[7:]
-        x[nv:] = scales[free_idx]
-        return x
-
-    def step(q: np.ndarray, scales: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q_new = pin.integrate(problem.model, q, delta[:nv])
-        q_new[7:] = np.clip(q_new[7:], problem.lower[6:], problem.upper[6:])
-        s_new = scales.copy()
-        s_new[free_idx] = np.clip(scales[free_idx] + delta[nv:], lo_s, hi_s)
-        return q_new, s_new
-
-    nc = problem.n_constraints
-    eps = _CONSTRAINT_EPS
-
-    def merit(r: np.ndarray) -> float:
-        return 0.5 * float(r[nc:] @ r[nc:]) + 0.5 / eps * float(r[:nc] @ r[:nc])
-
-    r, jac = problem.evaluate(q, scales)
-    current = merit(r)
-    stance = 0.5 * float(r[nc:] @ r[nc:])
-    mu = _DAMPING
-    iterations = 0
-    for iterations in range(1, options.max_iterations + 1):
-        if not np.isfinite(current):
-            raise PostureSolverError(f"{targets.label}: non-finite residual at iteration {iterations}")
-        assert jac is not None
-        x = unpack(q, scales)
-        at_lo = x - lower <= 1e-12
-        at_hi = upper - x <= 1e-12
-        delta = _penalty_step(jac[:nc], jac[nc:], r[:nc], r[nc:], mu, eps, at_lo, at_hi)
-        # Trust region (largest change per variable), then projection onto the bounds.
-        delta *= min(1.0, _MAX_STEP / max(float(np.max(np.abs(delta))), 1e-300))
-        delta = np.clip(x + delta, lower, upper) - x
-        alpha, accepted = 1.0, False
-        for _ in range(10):
-            q_new, s_new = step(q, scales, alpha * delta)
-            r_new, _ = problem.evaluate(q_new, s_new, jacobian=False)
-            new_merit = merit(r_new)
-            if np.isfinite(new_merit) and new_merit < current:
-                accepted = True
-                break
-            alpha *= 0.5
-        if not accepted:
-            break
-        decrease = current - new_merit
-        q, scales, current = q_new, s_new, new_merit
-        r, jac = problem.evaluate(q, scales)
-        if decrease <= 1e-12 * current or alpha * np.max(np.abs(delta)) < 1e-10:
-            break
-        # Converged enough: constraints far inside tolerance, the stance tier no longer changing.
-        stance_new = 0.5 * float(r[nc:] @ r[nc:])
-        settled = abs(stance - stance_new) <= _STANCE_DONE * stance_new
-        if np.max(np.abs(r[:nc])) < _CONSTRAINT_DONE and settled:
-            break
-        stance = stance_new
-    cost = 0.5 * float(r @ r)
-    x = unpack(q, scales)
-    limits = [
-        f"{problem.joint_names[i]} at {'lower' if x[i] - lower[i] <= 1e-9 else 'upper'} limit "
-        f"{math.degrees(lower[i] if x[i] - lower[i] <= 1e-9 else upper[i]):.0f} deg"
-        for i in range(6, nv)
-        if x[i] - lower[i] <= 1e-9 or upper[i] - x[i] <= 1e-9
-    ]
-    limits += [
-        f"scale {group} at bound {scales[_GROUPS.index(group)]:.3f}"
-        for group in free
-        if not lo_s + 1e-9 < scales[_GROUPS.index(group)] < hi_s - 1e-9
-    ]
-    solved = pedestrian.with_scale_factors(dict(zip(_GROUPS, scales.tolist(), strict=True)))
     result = PostureResult.build(
         targets,
-        solved,
+        inputs.pedestrian.with_scale_factors(dict(zip(_GROUPS, scales.tolist(), strict=True))),
         q,
         tolerance_mm=options.tolerance_mm,
         tolerance_deg=options.tolerance_deg,
-        iterations=iterations,
+        iterations=run.iterations,
         wall_time_s=time.perf_counter() - start,
-        cost=cost,
-        active_limits=tuple(limits),
+        cost=0.5 * float(run.residual @ run.residual),
+        active_limits=limits,
     )
-    missed = tuple(res for res in result.residuals if not res.ok)
-    if missed:
-        extra = f"; limits reached: {', '.join(limits)}" if limits else ""
-        if fixed:
-            extra += f"; fixed scale factors {fixed}"
-        raise TargetsNotMetError(
-            shortfall_message(targets, missed, extra),
-            targets,
-            {res.name: (res.requested, res.achieved, res.residual) for res in missed},
-            result,
-        )
+    error = _shortfall_error(result, limits, inputs.fixed)
+    if error is not None:
+        raise error
     return result

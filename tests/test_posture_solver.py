@@ -15,6 +15,8 @@ from pedcert.posture import (
     Pedestrian,
     PostureInputError,
     PostureResult,
+    PostureSolverError,
+    SolverOptions,
     TargetsNotMetError,
     load_posture,
     posture_table,
@@ -22,7 +24,14 @@ from pedcert.posture import (
     read_targets_csv,
     solve_posture,
 )
-from pedcert.posture.solver import _Problem
+from pedcert.posture.result import TargetResidual
+from pedcert.posture.solver import (
+    _active_limits,
+    _levenberg_marquardt,
+    _PostureVariables,
+    _Problem,
+    _shortfall_error,
+)
 
 TOL_MM, TOL_DEG = 2.0, 0.5
 
@@ -212,3 +221,178 @@ def test_converges_from_the_neutral_standing_posture(pedestrian, label):
     row = next(r for r in posture_table() if r.label == label)
     result = solve_posture(row, pedestrian, warm_start=pedestrian.neutral())
     assert result.ok, result.table()
+
+
+def _box_problem(kind, start=(0.0, 0.0, 0.0)):
+    """A small two-tier problem for the LM loop alone, with its known solution."""
+    if kind == "linear":
+        # min |x - (0.6, 0.6, 0)|^2 subject to x0 + x1 + x2 = 1 and x0 <= 0.3: the bound binds (multiplier
+        # 0.35 > 0), and the rest is the projection onto x1 + x2 = 0.7.
+        target = np.array([0.6, 0.6, 0.0])
+
+        def residuals(x, jacobian):
+            r = np.r_[x.sum() - 1.0, x - target]
+            return r, (np.vstack([np.ones(3), np.eye(3)]) if jacobian else None)
+
+        lower, upper = np.full(3, -np.inf), np.array([0.3, np.inf, np.inf])
+        solution = np.array([0.3, 0.65, 0.05])
+    else:
+        # Rosenbrock (1 - x0)^2 + 100 (x1 - x0^2)^2 with x0 <= 0.5, and the constraint x2 = 0.7: the bound
+        # binds and the minimum is x0 = 0.5, x1 = x0^2.
+        def residuals(x, jacobian):
+            r = np.array([x[2] - 0.7, 1.0 - x[0], 10.0 * (x[1] - x[0] ** 2)])
+            jac = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [-20.0 * x[0], 10.0, 0.0]])
+            return r, (jac if jacobian else None)
+
+        lower, upper = np.full(3, -np.inf), np.array([0.5, np.inf, np.inf])
+        solution = np.array([0.5, 0.25, 0.7])
+
+    def retract(x, delta):
+        return np.clip(x + delta, lower, upper)
+
+    return residuals, np.copy, retract, np.array(start, dtype=float), lower, upper, solution
+
+
+@pytest.mark.parametrize("kind", ["linear", "rosenbrock"])
+def test_lm_loop_alone_finds_the_bounded_minimum(kind):
+    residuals, coordinates, retract, start, lower, upper, solution = _box_problem(kind)
+    run = _levenberg_marquardt(
+        residuals, coordinates, retract, start, lower, upper, 1, max_iterations=200, stance_done=0.0
+    )
+    np.testing.assert_allclose(run.state, solution, atol=1e-6)
+    assert run.state[0] == upper[0], "the active bound is met exactly (projection, not approach)"
+    assert run.stop in {"stalled", "converged"} and run.iterations < 200, run
+    assert len(run.merits) >= 2 and all(b < a for a, b in zip(run.merits, run.merits[1:], strict=False))
+    np.testing.assert_array_equal(run.residual, residuals(run.state, False)[0])
+    # The default stopping rule (stance tier settled to 0.1 %) stops earlier, on the same minimum.
+    default = _levenberg_marquardt(
+        residuals, coordinates, retract, start, lower, upper, 1, max_iterations=200
+    )
+    assert default.stop == "converged" and default.iterations <= run.iterations
+    np.testing.assert_allclose(default.state, solution, atol=2e-2)
+    capped = _levenberg_marquardt(residuals, coordinates, retract, start, lower, upper, 1, max_iterations=1)
+    assert capped.iterations == 1 and len(capped.merits) == 2
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limitation: the step is clipped to the bounds per component before the line search, which "
+    "near a bound (x0 = 0.49987 here) can leave no descent along it; the loop then stops with 'no_descent' "
+    "short of the bound",
+)
+def test_lm_loop_reaches_the_bound_from_the_classic_rosenbrock_start():
+    residuals, coordinates, retract, start, lower, upper, solution = _box_problem(
+        "rosenbrock", (-1.2, 1.0, 0.0)
+    )
+    run = _levenberg_marquardt(
+        residuals, coordinates, retract, start, lower, upper, 1, max_iterations=200, stance_done=0.0
+    )
+    assert run.stop != "no_descent"
+    np.testing.assert_allclose(run.state, solution, atol=1e-6)
+
+
+def test_lm_loop_rejects_a_non_finite_residual():
+    def residuals(x, jacobian):
+        return np.array([np.nan, 0.0]), (np.eye(2) if jacobian else None)
+
+    with pytest.raises(PostureSolverError, match="non-finite residual at iteration 1"):
+        _levenberg_marquardt(
+            residuals, np.copy, np.add, np.zeros(2), np.full(2, -1.0), np.ones(2), 1, max_iterations=5
+        )
+
+
+def test_solve_posture_names_the_row_of_a_non_finite_residual(pedestrian, monkeypatch):
+    def nan_residuals(self, state, jacobian):
+        r, jac = self.problem.evaluate(*state, jacobian=jacobian)
+        return np.full_like(r, np.nan), jac
+
+    monkeypatch.setattr(_PostureVariables, "residuals", nan_residuals)
+    with pytest.raises(PostureSolverError, match=r"^THUMS posture 3: non-finite residual at iteration 1$"):
+        solve_posture(posture_targets("THUMS", 3), pedestrian)
+
+
+def test_active_limits_on_a_hand_made_case():
+    names = ("right_knee_Z", "left_hip_Z", "neck_X", "left_elbow_Z")
+    lower = np.radians([0.0, -30.0, -45.0, 0.0])
+    upper = np.radians([150.0, 120.0, 45.0, 140.0])
+    angles = np.array([5e-10, 0.3, upper[2] - 5e-10, 2e-9])  # on, inside, on, just off (2e-9 > 1e-9)
+    free = {"thigh": 1.08, "neck": 1.0, "trunk": 0.92 + 5e-10, "foot": 1.08 - 2e-9}
+    limits = _active_limits(names, angles, lower, upper, free, (0.92, 1.08))
+    assert limits == (
+        "right_knee_Z at lower limit 0 deg",
+        "neck_X at upper limit 45 deg",
+        "scale thigh at bound 1.080",
+        "scale trunk at bound 0.920",
+    )
+    assert _active_limits(names, np.radians([75.0, 45.0, 0.0, 70.0]), lower, upper, {}, (0.92, 1.08)) == ()
+
+
+def test_shortfall_error_on_a_hand_made_result():
+    targets = posture_targets("THUMS", 3)
+
+    def result(*residuals):
+        return PostureResult(targets, None, np.zeros(3), residuals, {}, {})  # type: ignore[arg-type]
+
+    knee = TargetResidual("G", "deg", 200.0, 180.0, -20.0, 0.5, "right knee angle")
+    height = TargetResidual("AC_z", "mm", 940.0, 937.0, -3.0, 2.0, "AC height")
+    met = TargetResidual("P", "mm", 300.0, 300.5, 0.5, 2.0, "step length")
+    assert _shortfall_error(result(met), ("neck_X at upper limit 45 deg",), {"neck": 1.0}) is None
+    error = _shortfall_error(result(met, height, knee), ("right_knee_Z at lower limit 0 deg",), {"neck": 1.0})
+    assert isinstance(error, TargetsNotMetError) and isinstance(error, SolverError)
+    assert error.targets is targets and error.result.residuals == (met, height, knee)
+    assert error.shortfalls == {"AC_z": (940.0, 937.0, -3.0), "G": (200.0, 180.0, -20.0)}
+    assert str(error) == (
+        "THUMS posture 3: 2 target(s) cannot be met: "
+        "G (right knee angle): requested 200.0 deg, best reachable 180.0 deg, off by 20.00 deg "
+        "(tolerance 0.5 deg); "
+        "AC_z (AC height): requested 940.0 mm, best reachable 937.0 mm, off by 3.00 mm (tolerance 2 mm)"
+        "; limits reached: right_knee_Z at lower limit 0 deg; fixed scale factors {'neck': 1.0}"
+    )
+    bare = _shortfall_error(result(knee), (), {})
+    assert bare is not None and str(bare).endswith("(tolerance 0.5 deg)")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"options": {"tolerance_mm": 1.0}}, r"options must be a SolverOptions, got dict; build one with"),
+        ({"fixed_scale_factors": 1.0}, r"fixed_scale_factors must be a mapping .* got float"),
+        (
+            {"fixed_scale_factors": {"thigh": 1.5}},
+            r"fixed scale factor thigh=1.5 must be .* 0.8 <= factor <= 1.2",
+        ),
+        ({"fixed_scale_factors": {"neck": "x"}}, r"fixed scale factor neck='x' must be a number"),
+        ({"fixed_scale_factors": {"arm": 1.0}}, r"unknown scale group\(s\) \['arm'\]"),
+        (
+            {"warm_start": "neutral"},
+            r"warm_start must be a PostureResult or a configuration of shape \(\d+,\)",
+        ),
+        ({"warm_start": np.zeros(3)}, r"configuration q has shape \(3,\)"),
+        ({"pedestrian": "THUMS"}, r"pedestrian must be a Pedestrian, got str; use Pedestrian.load\(\)"),
+    ],
+)
+def test_invalid_solve_arguments_are_named_with_value_and_fix(pedestrian, kwargs, match):
+    kwargs = {"pedestrian": pedestrian} | kwargs
+    with pytest.raises(PostureInputError, match=match):
+        solve_posture(posture_targets("THUMS", 3), **kwargs)
+    with pytest.raises(PostureInputError, match="targets must be a PostureTargets"):
+        solve_posture({"P": 0.3}, pedestrian)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"scale_bounds": (0.9,)}, r"scale_bounds \(0.9,\) must be a pair \(low, high\) of finite numbers"),
+        ({"scale_bounds": (0.9, math.nan)}, r"must be a pair"),
+        ({"scale_bounds": (1.1, 1.2)}, r"must satisfy 0.5 < low <= 1 <= high < 1.5"),
+        ({"tolerance_mm": 0.0}, r"must be positive .* got tolerance_mm=0.0, tolerance_deg=0.5"),
+        ({"tolerance_deg": math.nan}, r"tolerance_mm and tolerance_deg must be positive"),
+        ({"max_iterations": 0}, r"max_iterations=0 must be at least 1"),
+        ({"max_iterations": 2.5}, r"max_iterations=2.5 must be an integer"),
+        ({"regularization": -1.0}, r"regularization=-1.0 must be a finite number >= 0"),
+    ],
+)
+def test_invalid_solver_options_are_named_with_value_and_fix(kwargs, match):
+    with pytest.raises(PostureInputError, match=match):
+        SolverOptions(**kwargs)
+    assert SolverOptions(max_iterations=np.int64(5), regularization=0).max_iterations == 5
