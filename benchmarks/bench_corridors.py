@@ -28,11 +28,11 @@ from pedcert.corridors import (
     REGIONS,
     ForceDeflectionCurve,
     build_corridors,
+    demo_fleet_curves,
     fit_region,
     layer_force,
     published_parameters,
 )
-from pedcert.corridors.cli import demo_fleet_curves
 from pedcert.corridors.fit import (
     BOUNDS,
     CORRIDOR_TOLERANCE,

@@ -2,7 +2,7 @@
 
 pedcert: one 250 ms FC 40 km/h run (THUMS posture 3) with the default time step, wall time of the integration
 (posture solved beforehand, outside the timing). Peer: MuJoCo stepping the same human model (the MJCF of
-:func:`pedcert.impact.mujoco_model.pedestrian_mjcf`: same bodies, inertias and joints) with equivalent
+:func:`mujoco_model.pedestrian_mjcf` beside this script: same bodies, inertias and joints) with equivalent
 collision primitives (the posture's spheres, capsules and boxes as geoms) against a ground plane and the
 generic vehicle's front as a rigid body on a slide joint with the test mass (boxes along the midsection,
 outer faces on it), from the same initial state, for the same simulated time and the same dt (elliptic
@@ -26,9 +26,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import mujoco
 import numpy as np
+from mujoco_model import mujoco_state, pedestrian_mjcf  # development support code beside this script
 
 from pedcert.impact import DEFAULT_DT, GenericVehicle, HeadImpactWarning, simulate
-from pedcert.impact.mujoco_model import mujoco_state, pedestrian_mjcf
 from pedcert.impact.placement import place_pedestrian
 from pedcert.impact.system import ImpactSystem
 from pedcert.posture import posture_targets, solve_posture

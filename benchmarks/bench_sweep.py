@@ -22,8 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from pedcert.impact.matrix import PostureSpec, case_key, impact_case, run_impact_case, save_impact_result
-from pedcert.impact.sweep import run_sweep
+from pedcert.procedure.cases import PostureSpec, case_key, impact_case, run_impact_case, save_impact_result
+from pedcert.procedure.sweep import ExecutionSettings, run_sweep
 
 
 def _cases(vehicles, speeds, posture, tag):
@@ -38,12 +38,15 @@ def _throughput(executor, workers, posture, cases, root: Path, label: str) -> tu
         warm,
         root / f"{label}-warm",
         save=save_impact_result,
-        executor=executor,
-        progress=False,
+        execution=ExecutionSettings(executor=executor, progress=False),
     )
     start = time.perf_counter()
     result = run_sweep(
-        run_impact_case, cases, root / label, save=save_impact_result, executor=executor, progress=False
+        run_impact_case,
+        cases,
+        root / label,
+        save=save_impact_result,
+        execution=ExecutionSettings(executor=executor, progress=False),
     )
     wall = time.perf_counter() - start
     result.raise_if_failed()

@@ -1,5 +1,8 @@
 """The same pedestrian as a MuJoCo model (MJCF), for cross-checks and the benchmark peer.
 
+Development support code (the test suite's cross-check and ``bench_impact.py``'s peer), not part of the
+installed package: MuJoCo is a development peer, not a feature of pedcert.
+
 :func:`pedestrian_mjcf` writes the Pinocchio model as nested MJCF bodies: one body per chain of joints that
 share an origin (the ``human`` model stacks two or three revolute joints with identity placements at a hip,
 shoulder or vertebra, and only the last carries a body), its hinges listed in Pinocchio's order (MuJoCo

@@ -15,7 +15,14 @@ from pedcert.corridors.corridor import (
     read_corridors_csv,
     write_corridors_csv,
 )
-from pedcert.corridors.curves import ForceDeflectionCurve, read_curve_csv, read_curves, read_curves_table
+from pedcert.corridors.curves import (
+    SYNTHETIC_NOTE,
+    ForceDeflectionCurve,
+    demo_fleet_curves,
+    read_curve_csv,
+    read_curves,
+    read_curves_table,
+)
 from pedcert.corridors.errors import CorridorInputError, FitError
 from pedcert.corridors.fit import FitResult, LoadCaseFit, evaluate_fit, fit_region, load_fit
 from pedcert.corridors.impactor import Impactor
@@ -34,6 +41,7 @@ __all__ = [
     "LOAD_CASES",
     "REGIONS",
     "REGION_LOAD_CASES",
+    "SYNTHETIC_NOTE",
     "Band",
     "Containment",
     "Corridor",
@@ -46,6 +54,7 @@ __all__ = [
     "LoadCaseFit",
     "build_corridor",
     "build_corridors",
+    "demo_fleet_curves",
     "evaluate_fit",
     "fit_region",
     "layer_force",

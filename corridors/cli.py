@@ -1,10 +1,8 @@
-"""``pedcert corridors build`` and ``pedcert corridors fit``, and the corridors step of ``pedcert demo``."""
+"""``pedcert corridors build`` and ``pedcert corridors fit``."""
 
 from __future__ import annotations
 
 import argparse
-from importlib.resources import as_file, files
-from pathlib import Path
 
 from pedcert.corridors.corridor import (
     DEFAULT_STEP,
@@ -13,14 +11,12 @@ from pedcert.corridors.corridor import (
     read_corridors_csv,
     write_corridors_csv,
 )
-from pedcert.corridors.curves import ForceDeflectionCurve, read_curves
+from pedcert.corridors.curves import SYNTHETIC_NOTE, ForceDeflectionCurve, read_curves
 from pedcert.corridors.errors import CorridorInputError
-from pedcert.corridors.fit import FitResult, fit_region
-from pedcert.corridors.parameters import LOAD_CASES, REGION_LOAD_CASES, REGIONS, published_parameters
+from pedcert.corridors.fit import fit_region
+from pedcert.corridors.parameters import LOAD_CASES, REGIONS
 
-__all__ = ["demo", "register"]
-
-SYNTHETIC_NOTE = "SYNTHETIC demo fleet (made-up vehicles, pedcert.corridors/data/make_demo_fleet.py)"
+__all__ = ["register"]
 
 
 def _synthetic(paths: list[str]) -> bool:
@@ -171,47 +167,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--dyna", metavar="K", help="write *MAT_FU_CHANG_FOAM and curves (kg, mm, ms, GPa)")
     _common(fit)
     fit.set_defaults(handler=_fit)
-
-
-def demo_fleet_curves() -> list[ForceDeflectionCurve]:
-    """Return the curves of the SYNTHETIC demo fleet shipped in ``data/demo_fleet.csv``."""
-    with as_file(files("pedcert.corridors").joinpath("data", "demo_fleet.csv")) as path:
-        return read_curves([path])
-
-
-def demo(out_dir: Path, context: dict[str, object]) -> str:
-    """Run the corridors step of ``pedcert demo``: demo fleet, corridors, fits, plot and LS-DYNA deck.
-
-    Puts ``context["foam_fits"] = {region: FitResult}`` (regions with load cases) and
-    ``context["foam_parameters"] = {region: FoamParameters}`` (all regions; the grill, which has no load
-    case, keeps its published set).
-    """
-    from pedcert.corridors.dyna import write_deck
-    from pedcert.corridors.plots import plot_corridors, save_figure
-
-    out_dir = Path(out_dir)
-    curves = demo_fleet_curves()
-    corridors = build_corridors(curves)
-    write_corridors_csv(out_dir / "corridors.csv", corridors, note=SYNTHETIC_NOTE)
-    fits: dict[str, FitResult] = {}
-    for region in REGIONS:
-        if REGION_LOAD_CASES[region]:
-            fits[region] = fit_region(region, corridors)
-            fits[region].save_json(out_dir / f"fit_{region}.json")
-    figure = plot_corridors(corridors, curves, fits, title="GV foam fit to the SYNTHETIC demo fleet")
-    save_figure(figure, out_dir / "corridors_fit.png")
-    parameters = {
-        region: fits[region].parameters if region in fits else published_parameters(region)
-        for region in REGIONS
-    }
-    write_deck([parameters[r] for r in REGIONS], out_dir / "gv_foam.k")
-    context["foam_fits"] = fits
-    context["foam_parameters"] = parameters
-    worst = max(f.rms_relative for f in fits.values())
-    inside = min(f.inside_fraction for f in fits.values())
-    seconds = sum(f.wall_time for f in fits.values())
-    return (
-        f"{len(corridors)} corridors of the synthetic demo fleet, {len(fits)} regions fitted in "
-        f"{seconds:.1f} s "
-        f"(worst RMS {worst:.1%} of peak, worst inside fraction {inside:.0%}); gv_foam.k, corridors_fit.png"
-    )

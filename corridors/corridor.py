@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from pedcert.arrays import read_only
 from pedcert.atomic import atomic_write
-from pedcert.corridors.curves import ForceDeflectionCurve, _cell, _number, _read_only, _rows
+from pedcert.corridors.curves import ForceDeflectionCurve, _cell, _number, _rows
 from pedcert.corridors.errors import CorridorInputError
 from pedcert.corridors.parameters import LOAD_CASES
 
@@ -66,7 +67,7 @@ class Band:
     def __post_init__(self) -> None:
         names = ("deflection", "median", "lower", "upper", "count", "turn")
         for name in names:
-            object.__setattr__(self, name, _read_only(getattr(self, name)))
+            object.__setattr__(self, name, read_only(getattr(self, name)))
         shapes = {getattr(self, n).shape for n in names}
         if len(shapes) != 1:
             raise CorridorInputError("band arrays differ in length", value=shapes, fix="give one value each")

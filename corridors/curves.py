@@ -17,22 +17,25 @@ import csv
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from importlib.resources import as_file, files
 from pathlib import Path
 
 import numpy as np
 
+from pedcert.arrays import read_only
 from pedcert.corridors.errors import CorridorInputError
 from pedcert.corridors.parameters import LOAD_CASES
 
-__all__ = ["ForceDeflectionCurve", "read_curve_csv", "read_curves", "read_curves_table"]
+__all__ = [
+    "SYNTHETIC_NOTE",
+    "ForceDeflectionCurve",
+    "demo_fleet_curves",
+    "read_curve_csv",
+    "read_curves",
+    "read_curves_table",
+]
 
 MIN_POINTS = 3
-
-
-def _read_only(values: Sequence[float] | np.ndarray) -> np.ndarray:
-    array = np.array(values, dtype=float)
-    array.setflags(write=False)
-    return array
 
 
 @dataclass(frozen=True)
@@ -63,8 +66,8 @@ class ForceDeflectionCurve:
     lines: tuple[int, ...] = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "deflection", _read_only(self.deflection))
-        object.__setattr__(self, "force", _read_only(self.force))
+        object.__setattr__(self, "deflection", read_only(self.deflection))
+        object.__setattr__(self, "force", read_only(self.force))
         src = self.source or None
         first_line = self.lines[0] if self.lines else None
         if self.load_case not in LOAD_CASES:
@@ -350,3 +353,13 @@ def read_curves(paths: Iterable[str | Path]) -> list[ForceDeflectionCurve]:
     if not curves:
         raise CorridorInputError("no curves given", value=[], fix="pass at least one curve file")
     return curves
+
+
+#: How the demo fleet is labelled in every file and figure made from it.
+SYNTHETIC_NOTE = "SYNTHETIC demo fleet (made-up vehicles, pedcert.corridors/data/make_demo_fleet.py)"
+
+
+def demo_fleet_curves() -> list[ForceDeflectionCurve]:
+    """Return the curves of the SYNTHETIC demo fleet shipped in ``data/demo_fleet.csv``."""
+    with as_file(files("pedcert.corridors").joinpath("data", "demo_fleet.csv")) as path:
+        return read_curves([path])

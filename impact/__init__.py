@@ -8,10 +8,11 @@ Procedure sections 4 to 6. Package data: ``data/gv_profiles.toml``, the represen
 >>> result.hct  # [s]  # doctest: +SKIP
 """
 
-from pedcert.impact.errors import ImpactInputError, SimulationUnstableError
+from pedcert.impact.errors import ImpactInputError, SimulationUnstableError, TimeHistoryError
 from pedcert.impact.integrator import ENERGY_TERMS, IntegratorSettings
 from pedcert.impact.isomme import IsoMmeMissingError, read_isomme, write_isomme
 from pedcert.impact.joint_resistance import JointResistance
+from pedcert.impact.reference import REFERENCE_HCT, reference_hct
 from pedcert.impact.result import ImpactResult, load_run
 from pedcert.impact.simulation import CALIBRATION, DEFAULT_DT, OUTPUT_DT, HeadImpactWarning, simulate
 from pedcert.impact.system import SENSORS
@@ -24,6 +25,7 @@ __all__ = [
     "ENERGY_TERMS",
     "FOAM_REGIONS",
     "OUTPUT_DT",
+    "REFERENCE_HCT",
     "RIGID_REGIONS",
     "SENSORS",
     "GenericVehicle",
@@ -34,8 +36,10 @@ __all__ = [
     "IsoMmeMissingError",
     "JointResistance",
     "SimulationUnstableError",
+    "TimeHistoryError",
     "load_run",
     "read_isomme",
+    "reference_hct",
     "simulate",
     "write_isomme",
 ]

@@ -17,18 +17,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pedcert.arrays import read_only
 from pedcert.impact.errors import ImpactInputError
 
 __all__ = ["BezierProfile", "ProfileDistance"]
 
 # Fine chords per coarse chord of the two-pass distance search.
 _COARSE = 6
-
-
-def _readonly(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=float)
-    array.setflags(write=False)
-    return array
 
 
 @dataclass(frozen=True)
@@ -133,15 +128,15 @@ class BezierProfile:
         vertex_normal[-1] = edge_normal[-1]
         vertex_normal[1:-1] = edge_normal[:-1] + edge_normal[1:]
         vertex_normal /= np.linalg.norm(vertex_normal, axis=1)[:, None]
-        object.__setattr__(self, "knots", _readonly(knots))
-        object.__setattr__(self, "tangents", _readonly(tangents))
-        object.__setattr__(self, "control_points", _readonly(ctrl))
-        object.__setattr__(self, "polyline", _readonly(poly))
+        object.__setattr__(self, "knots", read_only(knots))
+        object.__setattr__(self, "tangents", read_only(tangents))
+        object.__setattr__(self, "control_points", read_only(ctrl))
+        object.__setattr__(self, "polyline", read_only(poly))
         object.__setattr__(self, "polyline_segment", np.asarray(seg))
-        object.__setattr__(self, "polyline_arclength", _readonly(arclength))
-        object.__setattr__(self, "_chord_direction", _readonly(direction))
-        object.__setattr__(self, "_chord_length", _readonly(edge_length))
-        object.__setattr__(self, "_vertex_normal", _readonly(vertex_normal))
+        object.__setattr__(self, "polyline_arclength", read_only(arclength))
+        object.__setattr__(self, "_chord_direction", read_only(direction))
+        object.__setattr__(self, "_chord_length", read_only(edge_length))
+        object.__setattr__(self, "_vertex_normal", read_only(vertex_normal))
         # Search structures of distance(): the coarse chords (every _COARSE-th vertex) as row vectors, and
         # for each coarse chord the fine chords of it and its two neighbours.
         m = _COARSE
@@ -154,7 +149,7 @@ class BezierProfile:
         object.__setattr__(self, "_candidates", np.clip(cand, 0, len(edge_length) - 1))
         # Fine chords packed as rows (start x, start z, direction x, direction z, length): one gather each.
         chords = np.column_stack([poly[:-1, 0], poly[:-1, 1], direction[:, 0], direction[:, 1], edge_length])
-        object.__setattr__(self, "_chords", _readonly(chords))
+        object.__setattr__(self, "_chords", read_only(chords))
 
     @staticmethod
     def _bezier(ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:

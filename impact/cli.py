@@ -1,11 +1,13 @@
-"""``pedcert impact``: one impact run from the command line, and the impact step of ``pedcert demo``.
+"""``pedcert impact``: one impact run from the command line.
 
 ::
 
     pedcert impact --vehicle FC --speed-kmh 40 [--posture THUMS:3 | --posture-file posture.json]
                    [--vehicle-file gv.toml] [--foam-fit REGION=fit.json ...] [--friction 0.3]
-                   [--ground-friction 0.3] [--t-end-ms 250] [--dt-ms 0.2] -o run/ [--plot] [--animate]
-                   [--isomme | --no-isomme]
+                   [--ground-friction 0.3] [--t-end-ms 250] [--dt-ms 0.2] [--stop-after-head-impact-ms 5]
+                   -o run/ [--plot] [--animate] [--isomme | --no-isomme]
+
+The case options are those of every command that strikes a pedestrian (:mod:`pedcert.impact.options`).
 
 prints HCT, head WAD and head impact speed and writes the run folder (schema: :mod:`pedcert.impact.result`),
 with ``trajectories.png`` and ``contact_forces.png`` (``--plot``), ``animation.gif`` (``--animate``) and the
@@ -18,45 +20,36 @@ import argparse
 import importlib.util
 import warnings
 from pathlib import Path
-from typing import Any
 
+from pedcert.corridors import load_fit
 from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.isomme import INSTALL_LINE, write_isomme
+from pedcert.impact.options import CaseOptions, add_case_options, case_options
 from pedcert.impact.plots import animate_run, plot_contact_forces, plot_trajectories
 from pedcert.impact.result import ImpactResult
 from pedcert.impact.simulation import HeadImpactWarning, simulate
-from pedcert.impact.vehicle import CATEGORIES, FOAM_REGIONS, GenericVehicle
+from pedcert.impact.vehicle import FOAM_REGIONS, GenericVehicle
+from pedcert.posture import PostureResult, load_posture, posture_targets, solve_posture
 
-__all__ = ["demo", "register", "result_lines"]
-
-
-def _parse_posture(spec: str) -> tuple[str, int]:
-    model, sep, number = spec.partition(":")
-    if not sep or not number.strip().isdigit():
-        raise ImpactInputError(f"--posture {spec!r} must be MODEL:NUMBER, e.g. THUMS:3 or GHBMC:1")
-    return model.strip(), int(number)
+__all__ = ["register", "result_lines", "write_run_outputs"]
 
 
-def _posture(args: argparse.Namespace) -> Any:
-    from pedcert.posture import load_posture, posture_targets, solve_posture
-
-    if args.posture_file is not None:
-        return load_posture(args.posture_file)
-    model, number = _parse_posture(args.posture)
-    return solve_posture(posture_targets(model, number))
+def _posture(options: CaseOptions) -> PostureResult:
+    if options.posture_file is not None:
+        return load_posture(options.posture_file)
+    return solve_posture(posture_targets(*options.posture))
 
 
-def _vehicle(args: argparse.Namespace) -> GenericVehicle:
+def _vehicle(options: CaseOptions, foam_fits: list[str]) -> GenericVehicle:
+    name = options.vehicles[0]
     vehicle = (
-        GenericVehicle.from_toml(args.vehicle_file, args.vehicle)
-        if args.vehicle_file is not None
-        else GenericVehicle.load(args.vehicle)
+        GenericVehicle.from_toml(options.vehicle_file, name)
+        if options.vehicle_file is not None
+        else GenericVehicle.load(name)
     )
-    if args.foam_fit:
-        from pedcert.corridors import load_fit
-
+    if foam_fits:
         fits = {}
-        for item in args.foam_fit:
+        for item in foam_fits:
             region, sep, path = item.partition("=")
             if not sep or region not in FOAM_REGIONS:
                 raise ImpactInputError(
@@ -69,9 +62,14 @@ def _vehicle(args: argparse.Namespace) -> GenericVehicle:
 
 def result_lines(result: ImpactResult) -> list[str]:
     """Human-readable lines: HCT (C, H), head WAD and head impact speed, energy balance, wall time."""
+    by_acceleration = (
+        "not clear (see pedcert.impact.hct)"
+        if result.h_time_acceleration is None
+        else f"{result.h_time_acceleration * 1e3:.1f} ms"
+    )
     head = (
         f"HCT {result.hct * 1e3:.1f} ms (C {result.c_time * 1e3:.1f} ms, H {result.h_time * 1e3:.1f} ms; "
-        f"H from head acceleration {result.h_time_acceleration * 1e3:.1f} ms)"
+        f"H from head acceleration {by_acceleration})"
         if result.hct is not None
         else f"no head impact within {result.t_end * 1e3:.0f} ms (no HCT)"
     )
@@ -91,9 +89,13 @@ def result_lines(result: ImpactResult) -> list[str]:
     return lines
 
 
-def _write_outputs(
+def write_run_outputs(
     result: ImpactResult, out: Path, plot: bool, animate: bool, isomme: bool | None
 ) -> list[str]:
+    """Write a run folder with its optional plots, animation and ISO-MME set; return notes for the user.
+
+    ``isomme=None`` writes ISO-MME when ``pyisomme`` is installed and notes it otherwise; True insists.
+    """
     result.save(out)
     notes = []
     if plot:
@@ -110,24 +112,25 @@ def _write_outputs(
 
 
 def _handler(args: argparse.Namespace) -> int:
-    if not args.speed_kmh > 0:
-        raise ImpactInputError(f"--speed-kmh must be > 0, got {args.speed_kmh}")
-    vehicle = _vehicle(args)
-    posture = _posture(args)
+    options = case_options(args)
+    vehicle = _vehicle(options, args.foam_fit)
+    posture = _posture(options)
+    stop = options.stop_after_head_impact_ms
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", HeadImpactWarning)
         result = simulate(
             vehicle,
             posture,
-            args.speed_kmh / 3.6,
-            friction=args.friction,
-            ground_friction=args.ground_friction,
-            t_end=args.t_end_ms * 1e-3,
-            dt=None if args.dt_ms is None else args.dt_ms * 1e-3,
-            posture_label=args.posture if args.posture_file is None else Path(args.posture_file).name,
+            options.speeds_kmh[0] / 3.6,
+            friction=options.friction,
+            ground_friction=options.ground_friction,
+            t_end=options.t_end_ms * 1e-3,
+            dt=None if options.dt_ms is None else options.dt_ms * 1e-3,
+            stop_after_head_impact=None if stop is None else stop * 1e-3,
+            posture_label=options.posture_label,
         )
     out = Path(args.output)
-    notes = _write_outputs(result, out, args.plot, args.animate, args.isomme)
+    notes = write_run_outputs(result, out, args.plot, args.animate, args.isomme)
     for line in [*result_lines(result), *result.warnings, *notes]:
         print(line)
     print(f"run folder: {out}")
@@ -141,20 +144,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="strike the positioned pedestrian with a generic vehicle: HCT, trajectories, contact forces",
         description=__doc__.split("::")[0].strip() if __doc__ else None,
     )
-    parser.add_argument(
-        "--vehicle", default="FC", help=f"vehicle category ({', '.join(CATEGORIES)}; default FC)"
-    )
-    parser.add_argument(
-        "--vehicle-file", help="TOML file of the gv_profiles.toml schema (then --vehicle names its table)"
-    )
-    parser.add_argument("--speed-kmh", type=float, default=40.0, help="impact speed [km/h] (default 40)")
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument(
-        "--posture", default="THUMS:3", help="posture-table row MODEL:NUMBER (default THUMS:3)"
-    )
-    group.add_argument(
-        "--posture-file", help="posture JSON written by pedcert posture (PostureResult.save_json)"
-    )
+    add_case_options(parser)
     parser.add_argument(
         "--foam-fit",
         action="append",
@@ -162,14 +152,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="REGION=FIT.json",
         help="use a fitted foam for a region",
     )
-    parser.add_argument(
-        "--friction", type=float, default=0.3, help="friction pedestrian-vehicle (default 0.3)"
-    )
-    parser.add_argument(
-        "--ground-friction", type=float, default=0.3, help="friction pedestrian-ground (default 0.3)"
-    )
-    parser.add_argument("--t-end-ms", type=float, default=250.0, help="simulated time [ms] (default 250)")
-    parser.add_argument("--dt-ms", type=float, default=None, help="integrator time step [ms] (default 0.2)")
     parser.add_argument("-o", "--output", default="run", help="run folder (default: run)")
     parser.add_argument("--plot", action="store_true", help="write trajectories.png and contact_forces.png")
     parser.add_argument("--animate", action="store_true", help="write a side-view animation.gif")
@@ -179,24 +161,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     iso.add_argument("--no-isomme", dest="isomme", action="store_false", help="do not write ISO-MME")
     parser.set_defaults(handler=_handler)
-
-
-def demo(out_dir: Path, context: dict[str, object]) -> str:
-    """Demo step: FC at 40 km/h on the demo posture (THUMS posture 3), run folder and plots in out_dir."""
-    posture = context.get("posture")
-    if posture is None:
-        from pedcert.posture import posture_targets, solve_posture
-
-        posture = solve_posture(posture_targets("THUMS", 3))
-        context["posture"] = posture
-    vehicle = GenericVehicle.load("FC")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", HeadImpactWarning)
-        result = simulate(vehicle, posture, 40 / 3.6, posture_label="THUMS:3")
-    out = Path(out_dir) / "impact_FC_40kmh"
-    notes = _write_outputs(result, out, plot=True, animate=False, isomme=None)
-    context["impact_run"] = result
-    hct = "no head impact" if result.hct is None else f"HCT {result.hct * 1e3:.1f} ms"
-    wad = "" if result.head_wad is None else f", head WAD {result.head_wad * 1e3:.0f} mm"
-    note = f" ({notes[0].split(';')[0]})" if notes else ""
-    return f"FC 40 km/h THUMS:3: {hct}{wad} -> {out}{note}"

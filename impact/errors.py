@@ -1,25 +1,21 @@
-"""Errors of :mod:`pedcert.impact`: bad inputs (vehicle files, speeds, options) and failed simulations."""
+"""Errors of :mod:`pedcert.impact`: bad inputs (vehicles, speeds, options, time histories), failed runs."""
 
 from __future__ import annotations
 
 from pedcert.errors import InputError, SolverError
 
-__all__ = ["ComparisonInputError", "ImpactInputError", "SimulationUnstableError"]
+__all__ = ["ImpactInputError", "SimulationUnstableError", "TimeHistoryError"]
 
 
 class ImpactInputError(InputError):
     """An impact input (vehicle file, category, speed, time step, option) is invalid."""
 
 
-class ComparisonInputError(ImpactInputError):
-    """A comparison input (imported FE result, source folder, signals) is invalid; the message says the fix.
+class TimeHistoryError(ImpactInputError):
+    """Time histories given to the HCT definition (:mod:`pedcert.impact.hct`) are invalid.
 
-    Raised for an imported CSV or ISO-MME file that cannot be read, a folder that is none of the sources
-    ``pedcert compare`` reads, or signals that do not match.
-
-    :class:`pedcert.impact.hct.TimeHistoryError` (invalid time histories given to the HCT definition)
-    derives from it, so ``except ComparisonInputError`` also catches what the HCT definition raises on
-    imported data.
+    Raised for a time axis or signal of the wrong shape, not strictly increasing, not finite, or without
+    the signals the definition needs; the message names the signal, the sample and the fix.
     """
 
 

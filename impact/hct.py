@@ -1,8 +1,8 @@
 """Head contact time (HCT) as procedure section 5 defines it, for a pedcert run and for any time histories.
 
 This module is the one implementation of the definition. :func:`pedcert.impact.simulate` applies it to the
-run's signals on the integrator's own time grid; :mod:`pedcert.impact.compare` applies it to imported FE
-time histories (CSV, ISO-MME) and re-exports :func:`hct_from_time_histories` and :class:`HctEstimate`.
+run's signals on the integrator's own time grid; :mod:`pedcert.procedure.timehistory` applies it to imported
+FE time histories (CSV, ISO-MME).
 
 ``HCT = H - C``:
 
@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from pedcert.impact.errors import ComparisonInputError
+from pedcert.impact.errors import TimeHistoryError
 
 __all__ = [
     "CONTACT_TOLERANCE",
@@ -73,13 +73,6 @@ FORCE_THRESHOLD = 1.0
 CONTACT_TOLERANCE = 1e-3
 #: Values of ``h_definition``.
 H_DEFINITIONS = ("auto", "head_acceleration", "head_contact_force")
-
-
-class TimeHistoryError(ComparisonInputError):
-    """Invalid time histories (imported file, mismatching or non-finite signals); the message says the fix.
-
-    A :class:`pedcert.impact.errors.ComparisonInputError` (the comparison reads imported time histories).
-    """
 
 
 @dataclass(frozen=True)

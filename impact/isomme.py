@@ -22,7 +22,7 @@ Channels (16-character ISO codes; test object ``D`` = the pedestrian, ``1`` = th
 =========================  ==================================================================
 
 The mapping is public, so that readers of such data sets
-(:func:`pedcert.impact.compare.read_response_isomme`) and users' own scripts name the same channels:
+(:func:`pedcert.procedure.timehistory.read_response_isomme`) and users' own scripts name the same channels:
 :data:`SENSOR_CODES` and :func:`sensor_channel` (sensor positions), :data:`REGION_CODES` and
 :func:`region_channel` (region forces), :data:`HEAD_ACCELERATION_CHANNELS`, :data:`HEAD_ACCELERATION_CHANNEL`
 and :data:`HEAD_FORCE_CHANNEL`.
@@ -271,6 +271,6 @@ def read_isomme(folder: str | os.PathLike[str]) -> dict[str, tuple[np.ndarray, n
         raise IsoMmeReadError(
             f"the ISO-MME data set {folder} cannot be read ({type(error).__name__}: {error}): write it again "
             "with an ISO/TS 13499 exporter (pyisomme reads it back), or export the result to CSV "
-            "(schema: pedcert.impact.compare)"
+            "(schema: pedcert.procedure.timehistory)"
         ) from None
     return out

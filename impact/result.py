@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from pedcert.arrays import read_only
 from pedcert.atomic import atomic_path, write_text
 from pedcert.impact.errors import ImpactInputError
 
@@ -59,12 +60,6 @@ _ARRAYS = (
     "energy",
     "outline",
 )
-
-
-def _readonly(value: Any) -> np.ndarray:
-    array = np.array(value, dtype=float)
-    array.setflags(write=False)
-    return array
 
 
 @dataclass(frozen=True)
@@ -187,7 +182,7 @@ class ImpactResult:
 
     def __post_init__(self) -> None:
         for name in _ARRAYS:
-            object.__setattr__(self, name, _readonly(getattr(self, name)))
+            object.__setattr__(self, name, read_only(getattr(self, name)))
         object.__setattr__(self, "sensors", tuple(self.sensors))
         object.__setattr__(self, "regions", tuple(self.regions))
         object.__setattr__(self, "energy_terms", tuple(self.energy_terms))

@@ -5,10 +5,10 @@ gravity on the vehicle centreline, bumper just touching at t = 0; vehicle not br
 the vehicle and the ground; gravity on. Output every 0.1 ms (the integrator's records are interpolated
 linearly onto that grid when ``dt`` is larger), unfiltered.
 
-Calibration (procedure section 6, the only calibration data: FC, THUMS posture 3, HCT 173.3 / 139.0 / 115.0
-ms at 30 / 40 / 50 km/h). Only free model parameters are calibrated; they are collected in
-:data:`CALIBRATION` with the value used and how it was found. Everything else (geometry, masses, foam laws,
-friction) follows from the reference files and physics.
+Calibration (procedure section 6, the only calibration data: FC, THUMS posture 3, the HCT of
+:data:`pedcert.impact.reference.REFERENCE_HCT`). Only free model parameters are calibrated; they are
+collected in :data:`CALIBRATION` with the value used and how it was found. Everything else (geometry,
+masses, foam laws, friction) follows from the reference files and physics.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from pedcert.impact.hct import FORCE_THRESHOLD, hct_from_time_histories
 from pedcert.impact.integrator import ENERGY_TERMS, IntegratorSettings, RawRun, integrate
 from pedcert.impact.joint_resistance import JointResistance
 from pedcert.impact.placement import place_pedestrian
+from pedcert.impact.reference import REFERENCE_HCT
 from pedcert.impact.result import ImpactResult
 from pedcert.impact.system import ImpactSystem
 from pedcert.impact.vehicle import GenericVehicle
@@ -45,7 +46,17 @@ DEFAULT_DT = 2.0e-4
 #: Output sampling interval [s] (procedure section 4: every 0.1 ms).
 OUTPUT_DT = 1.0e-4
 
-#: The calibrated free parameters: value and provenance.
+
+def _reference_row(model: str = "THUMS") -> str:
+    """Return the FC row of the reference as text, ``173.3 / 139.0 / 115.0 ms at 30 / 40 / 50 km/h``."""
+    cases = sorted((speed, hct) for (m, _, speed), hct in REFERENCE_HCT.items() if m == model)
+    hcts = " / ".join(f"{1e3 * hct:.1f}" for _, hct in cases)
+    speeds = " / ".join(f"{speed:g}" for speed, _ in cases)
+    return f"{hcts} ms at {speeds} km/h"
+
+
+#: The calibrated free parameters: value and provenance. The result of the calibration on today's model is
+#: checked by ``tests/test_impact_simulation.py`` (FC row within 3 %), not quoted here.
 CALIBRATION: Mapping[str, Mapping[str, Any]] = MappingProxyType(
     {
         "joint_stiffness_scale": {
@@ -53,16 +64,14 @@ CALIBRATION: Mapping[str, Mapping[str, Any]] = MappingProxyType(
             "unit": "-",
             "what": "factor on DEFAULT_STIFFNESS of pedcert.impact.joint_resistance",
             "how": "scan 0.3, 1, 3, 6, 10 (damping 1) and damping 0.25, 1, 4 on FC, THUMS posture 3, "
-            "30/40/50 km/h, dt 0.2 ms; 6 gave HCT 176.6 / 138.4 / 115.0 ms against 173.3 / 139.0 / 115.0 "
-            "(procedure section 6); HCT falls monotonically with stiffness (10: 166.0 / 136.2 / 112.8). "
-            "The posture solver has been refined since: its current THUMS posture 3 gives 177.6 / 138.2 / "
-            "114.0 ms (GHBMC posture 3 at 40 km/h: 138.6 ms against 139.7)",
+            f"30/40/50 km/h, dt 0.2 ms, against the full-FE HCT {_reference_row()} (procedure section 6, "
+            "pedcert.impact.reference); 6 fitted the row best. HCT falls monotonically with stiffness.",
         },
         "joint_damping_scale": {
             "value": 1.0,
             "unit": "-",
             "what": "factor on DEFAULT_DAMPING of pedcert.impact.joint_resistance",
-            "how": "kept at 1: damping moves HCT by under 2 ms between 0.25 and 4 (at stiffness 1 and 3)",
+            "how": "kept at 1: in the same scan damping between 0.25 and 4 moved HCT far less than stiffness",
         },
     }
 )

@@ -26,6 +26,8 @@ from pedcert.posture.solver import SolverOptions, solve_posture
 from pedcert.posture.targets import (
     TARGET_COLUMNS,
     PostureTargets,
+    parse_posture_id,
+    parse_posture_ids,
     posture_table,
     posture_targets,
     read_targets_csv,
@@ -47,6 +49,8 @@ __all__ = [
     "TargetsNotMetError",
     "load_posture",
     "measure_targets",
+    "parse_posture_id",
+    "parse_posture_ids",
     "posture_table",
     "posture_targets",
     "read_targets_csv",

@@ -1,8 +1,9 @@
-"""The ``pedcert posture`` command and the posture step of ``pedcert demo``.
+"""The ``pedcert posture`` command.
 
 ::
 
-    pedcert posture --model THUMS --id 3 -o posture.json [--landmarks-csv landmarks.csv] [--plot posture.png]
+    pedcert posture --posture THUMS:3 -o posture.json [--landmarks-csv landmarks.csv] [--plot posture.png]
+    pedcert posture --model THUMS --id 3 ...    # the same row, older spelling
     pedcert posture --all -o postures/          # all 14 rows of the table, one line of worst residuals each
     pedcert posture --targets mine.csv -o out   # a user's table with the same columns (mm, deg)
 
@@ -18,11 +19,16 @@ from pathlib import Path
 from pedcert.posture.errors import PostureInputError, PostureSolverError, TargetsNotMetError
 from pedcert.posture.pedestrian import SCALE_GROUPS, Pedestrian
 from pedcert.posture.plot import plot_posture
-from pedcert.posture.result import PostureResult
 from pedcert.posture.solver import SolverOptions, solve_posture
-from pedcert.posture.targets import PostureTargets, posture_table, posture_targets, read_targets_csv
+from pedcert.posture.targets import (
+    PostureTargets,
+    parse_posture_id,
+    posture_table,
+    posture_targets,
+    read_targets_csv,
+)
 
-__all__ = ["demo", "register"]
+__all__ = ["register"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,10 +41,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "and residual of every target. Lengths in mm, angles in deg.",
     )
     which = parser.add_mutually_exclusive_group()
-    which.add_argument("--id", type=int, metavar="N", help="posture number in the table (default 3)")
+    which.add_argument(
+        "--posture", metavar="MODEL:ID", help="posture-table row, as in every command (default THUMS:3)"
+    )
+    which.add_argument("--id", type=int, metavar="N", help="posture number in the table (with --model)")
     which.add_argument("--all", action="store_true", help="solve every row of the embedded table (14)")
     which.add_argument("--targets", type=Path, metavar="CSV", help="your own rows, columns of postures.csv")
-    parser.add_argument("--model", default="THUMS", help="table rows of THUMS (default) or GHBMC")
+    parser.add_argument(
+        "--model", default=None, help="table rows of THUMS (default) or GHBMC (with --id or --all)"
+    )
     parser.add_argument("--stature-m", type=float, metavar="M", help="rescale the pedestrian to this stature")
     parser.add_argument("--mass-kg", type=float, metavar="KG", help="rescale the pedestrian to this mass")
     parser.add_argument(
@@ -85,11 +96,18 @@ def _fixed_scales(args: argparse.Namespace) -> dict[str, float]:
 
 
 def _rows(args: argparse.Namespace) -> tuple[PostureTargets, ...]:
+    if args.posture is not None and args.model is not None:
+        raise PostureInputError(
+            f"--posture {args.posture} already names the model: drop --model {args.model}"
+        )
     if args.all:
-        return posture_table()
+        rows = posture_table()
+        return rows if args.model is None else tuple(r for r in rows if r.model.upper() == args.model.upper())
     if args.targets is not None:
         return read_targets_csv(args.targets)
-    return (posture_targets(args.model, 3 if args.id is None else args.id),)
+    if args.posture is not None:
+        return (posture_targets(*parse_posture_id(args.posture)),)
+    return (posture_targets(args.model or "THUMS", 3 if args.id is None else args.id),)
 
 
 def _stem(targets: PostureTargets, index: int) -> str:
@@ -149,22 +167,3 @@ def _run(args: argparse.Namespace) -> int:
     if failed:
         raise PostureSolverError(f"{len(failed)} of {len(rows)} rows missed targets: {', '.join(failed)}")
     return 0
-
-
-def demo(out_dir: Path, context: dict[str, object]) -> str:
-    """Solve THUMS posture 3 into ``out_dir`` (posture.json, posture_landmarks.csv, posture.png).
-
-    Puts the :class:`~pedcert.posture.result.PostureResult` into ``context["posture"]``.
-    """
-    import matplotlib.pyplot as plt
-
-    result: PostureResult = solve_posture(posture_targets("THUMS", 3))
-    result.save_json(out_dir / "posture.json")
-    result.save_landmarks_csv(out_dir / "posture_landmarks.csv")
-    plt.close(plot_posture(result, out_dir / "posture.png"))
-    context["posture"] = result
-    factors = ", ".join(f"{k} {v:.3f}" for k, v in result.scale_factors.items())
-    return (
-        f"THUMS posture 3: {len(result.residuals)} targets met (worst {result.worst_length_mm:.3f} mm, "
-        f"{result.worst_angle_deg:.3f} deg), scale factors {factors} -> posture.json, posture.png"
-    )

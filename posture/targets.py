@@ -11,6 +11,7 @@ import csv
 import io
 import math
 import os
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib.resources import files
@@ -23,6 +24,8 @@ __all__ = [
     "LENGTH_TARGETS",
     "TARGET_COLUMNS",
     "PostureTargets",
+    "parse_posture_id",
+    "parse_posture_ids",
     "posture_table",
     "posture_targets",
     "read_targets_csv",
@@ -172,6 +175,60 @@ def posture_table() -> tuple[PostureTargets, ...]:
     """Every row of the embedded posture table (THUMS 1-11, GHBMC 1-3)."""
     text = files("pedcert.posture").joinpath("data/postures.csv").read_text(encoding="utf-8")
     return _parse(text, "embedded posture table", require_all=True)
+
+
+_POSTURE_ID = re.compile(r"\s*([A-Za-z][\w-]*)\s*:\s*(\d+)\s*")
+
+
+def parse_posture_id(text: str) -> tuple[str, int]:
+    """Parse a posture-table row named ``MODEL:ID`` (``THUMS:3``, ``GHBMC:1``) into (model, id).
+
+    The one spelling of a posture row on every command line (``--posture THUMS:3``). Only the form is
+    checked here; :func:`posture_targets` checks that the row exists.
+
+    Raises
+    ------
+    PostureInputError
+        For text not of the form MODEL:ID (the message shows an example).
+    """
+    match = _POSTURE_ID.fullmatch(str(text))
+    if match is None:
+        raise PostureInputError(
+            f"posture {text!r} is not of the form MODEL:ID, for example THUMS:3 or GHBMC:1"
+        )
+    return match.group(1), int(match.group(2))
+
+
+_POSTURE_IDS = re.compile(r"\s*([A-Za-z][\w-]*)\s*:\s*([\d,\s-]+)")
+
+
+def parse_posture_ids(text: str) -> tuple[str, tuple[int, ...]]:
+    """Parse several rows of one model, ``MODEL:IDS`` (``THUMS:1-11``, ``THUMS:1,3,5``), into (model, ids).
+
+    The list form of :func:`parse_posture_id`: ids and ranges separated by commas, duplicates dropped, in
+    the order given.
+
+    Raises
+    ------
+    PostureInputError
+        For text not of that form or a range that runs backwards (the message shows the fix).
+    """
+    match = _POSTURE_IDS.fullmatch(str(text))
+    if match is None:
+        raise PostureInputError(f"posture={text!r}: give MODEL:IDS, for example THUMS:1-11 or THUMS:1,3,5")
+    ids: list[int] = []
+    for part in match.group(2).split(","):
+        part = part.strip()
+        if re.fullmatch(r"\d+-\d+", part):
+            first, last = (int(x) for x in part.split("-"))
+            if last < first:
+                raise PostureInputError(f"posture: range {part} runs backwards; write {last}-{first}")
+            ids.extend(range(first, last + 1))
+        elif part.isdigit():
+            ids.append(int(part))
+        else:
+            raise PostureInputError(f"posture: {part!r} is not a posture number or range like 1-11")
+    return match.group(1), tuple(dict.fromkeys(ids))
 
 
 def posture_targets(model: str = "THUMS", posture_id: int = 3) -> PostureTargets:

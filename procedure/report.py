@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pedcert.atomic import write_text
-from pedcert.errors import InputError
+from pedcert.procedure.errors import ReportInputError
 
 __all__ = ["Image", "Section", "Table", "Text", "render_report", "write_report"]
 
@@ -35,10 +35,6 @@ figcaption, .caption { color: #555; font-size: .9em; }
 .meta { color: #666; font-size: .85em; } .warn { color: #a40; }
 pre { background: #f7f7f7; padding: .6em; overflow-x: auto; font-size: .85em; }
 """
-
-
-class ReportInputError(InputError):
-    """A report block was given something it cannot embed."""
 
 
 @dataclass(frozen=True)

@@ -28,18 +28,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pedcert.atomic import atomic_path, write_text
-from pedcert.impact.errors import ImpactInputError
-from pedcert.impact.matrix import (
+from pedcert.atomic import write_text
+from pedcert.posture import parse_posture_ids
+from pedcert.procedure.cases import (
     CaseSettings,
     PostureSpec,
-    _row_from_summary,
     case_key,
+    case_row,
     check_options,
     impact_case,
     run_impact_sweep,
 )
-from pedcert.impact.sweep import Case, SweepResult
+from pedcert.procedure.errors import ProcedureInputError
+from pedcert.procedure.plots import plot_hct_bars, plot_trajectory_overlay
+from pedcert.procedure.report import Table
+from pedcert.procedure.sweep import Case, ExecutionSettings, SweepResult
 
 __all__ = ["SensitivityResult", "SensitivityRow", "Variation", "parse_variation", "run_sensitivity"]
 
@@ -64,7 +67,7 @@ class Variation:
     name : str
         ``posture``, ``friction``, ``ground-friction``, ``dt-ms`` or ``option.<simulate keyword>``.
     values : tuple
-        The values: :class:`~pedcert.impact.matrix.PostureSpec` for posture, numbers or text otherwise.
+        The values: :class:`~pedcert.procedure.matrix.PostureSpec` for posture, numbers or text otherwise.
     """
 
     name: str
@@ -94,40 +97,22 @@ def _parse_option_value(text: str) -> Any:
 def parse_variation(text: str) -> Variation:
     """Parse one ``--vary NAME=VALUES`` argument (see the module docstring for the names)."""
     if "=" not in text:
-        raise ImpactInputError(
+        raise ProcedureInputError(
             f"--vary {text!r} is not NAME=VALUES; for example posture=THUMS:1-11 or friction=0.2,0.3,0.4"
         )
     name, _, values_text = text.partition("=")
     name = name.strip()
     if name == "posture":
-        match = re.fullmatch(r"\s*([A-Za-z][\w-]*)\s*:\s*([\d,\s-]+)", values_text)
-        if match is None:
-            raise ImpactInputError(
-                f"--vary posture={values_text!r}: give MODEL:IDS, for example THUMS:1-11 or THUMS:1,3,5"
-            )
-        ids: list[int] = []
-        for part in match.group(2).split(","):
-            part = part.strip()
-            if re.fullmatch(r"\d+-\d+", part):
-                first, last = (int(x) for x in part.split("-"))
-                if last < first:
-                    raise ImpactInputError(
-                        f"--vary posture: range {part} runs backwards; write {last}-{first}"
-                    )
-                ids.extend(range(first, last + 1))
-            elif part.isdigit():
-                ids.append(int(part))
-            else:
-                raise ImpactInputError(f"--vary posture: {part!r} is not a posture number or range like 1-11")
-        return Variation("posture", tuple(PostureSpec(match.group(1), i) for i in dict.fromkeys(ids)))
+        model, ids = parse_posture_ids(values_text)
+        return Variation("posture", tuple(PostureSpec(model, i) for i in ids))
     values = [v for v in (s.strip() for s in values_text.split(",")) if v]
     if not values:
-        raise ImpactInputError(f"--vary {name}= has no values; list them separated by commas")
+        raise ProcedureInputError(f"--vary {name}= has no values; list them separated by commas")
     if name in _NUMERIC:
         try:
             return Variation(name, tuple(float(v) for v in values))
         except ValueError:
-            raise ImpactInputError(
+            raise ProcedureInputError(
                 f"--vary {name}: values {values} must be numbers, e.g. {name}=0.2,0.3"
             ) from None
     if name.startswith("option.") and re.fullmatch(r"option\.[A-Za-z_]\w*", name):
@@ -135,7 +120,7 @@ def parse_variation(text: str) -> Variation:
         for value in parsed:
             check_options({name.split(".", 1)[1]: value}, f"--vary {name}:")
         return Variation(name, parsed)
-    raise ImpactInputError(
+    raise ProcedureInputError(
         f"--vary {name!r} is not a known setting: use posture, friction, ground-friction, dt-ms or "
         "option.<simulate keyword>"
     )
@@ -167,10 +152,8 @@ class SensitivityResult:
     rows: tuple[SensitivityRow, ...]
     sweep: SweepResult
 
-    def table(self) -> Any:
-        """Return the table as a :class:`pedcert.impact.report.Table`."""
-        from pedcert.impact.report import Table
-
+    def table(self) -> Table:
+        """Return the table as a :class:`pedcert.procedure.report.Table`."""
         return Table(
             SENSITIVITY_COLUMNS, [r.cells() for r in self.rows], caption="sensitivity study", digits=2
         )
@@ -198,17 +181,12 @@ def run_sensitivity(
     speed_kmh: float = 40.0,
     posture: PostureSpec | None = None,
     settings: CaseSettings | None = None,
-    executor: Any = None,
-    scheduler: str | None = None,
-    workers: int | None = None,
-    progress: bool = True,
+    execution: ExecutionSettings | None = None,
     plots: bool = True,
 ) -> SensitivityResult:
     """Run the baseline case and every varied case (resumable sweep), then write the table and plots."""
-    from pedcert.impact.result import read_summary
-
     if not variations:
-        raise ImpactInputError("nothing to vary: give at least one --vary NAME=VALUES")
+        raise ProcedureInputError("nothing to vary: give at least one --vary NAME=VALUES")
     out = Path(out_dir)
     base_posture = (posture or PostureSpec()).validate()
     base_settings = settings or CaseSettings()
@@ -219,8 +197,8 @@ def run_sensitivity(
             elif variation.name in _NUMERIC:  # the settings' own checks, before any case runs
                 try:
                     dataclasses.replace(base_settings, **{_NUMERIC[variation.name]: float(value)})
-                except ImpactInputError as error:
-                    raise ImpactInputError(f"--vary {variation.name}={value:g}: {error}") from None
+                except ProcedureInputError as error:
+                    raise ProcedureInputError(f"--vary {variation.name}={value:g}: {error}") from None
     base = impact_case(
         case_key(vehicle, speed_kmh, "baseline"),
         vehicle,
@@ -249,10 +227,7 @@ def run_sensitivity(
         cases,
         out,
         description="sensitivity cases",
-        executor=executor,
-        scheduler=scheduler,
-        workers=workers,
-        progress=progress,
+        execution=execution,
     )
     failures = {o.key: o.error for o in sweep.failures}
     rows: list[SensitivityRow] = []
@@ -264,7 +239,7 @@ def run_sensitivity(
                 SensitivityRow(parameter, label, None, None, None, None, f"failed: {failures.get(key)}", key)
             )
             continue
-        row = _row_from_summary(vehicle, speed_kmh, read_summary(folder))
+        row = case_row(vehicle, speed_kmh, folder)
         if parameter == "baseline":
             baseline_hct = row.hct_ms
         delta = None if row.hct_ms is None or baseline_hct is None else row.hct_ms - baseline_hct
@@ -305,70 +280,3 @@ def _write_outputs(result: SensitivityResult, plots: bool) -> None:
 
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_-]", "_", name)
-
-
-def plot_hct_bars(rows: Sequence[SensitivityRow], path: str | os.PathLike[str]) -> Path:
-    """Bar chart of HCT [ms] per case, grouped by varied setting, the baseline as a dashed line."""
-    import matplotlib.pyplot as plt
-
-    labels = [f"{r.parameter}\n{r.value}" if r.parameter != "baseline" else "baseline" for r in rows]
-    values = [r.hct_ms if r.hct_ms is not None else 0.0 for r in rows]
-    groups = list(dict.fromkeys(r.parameter for r in rows))
-    colours = [f"C{groups.index(r.parameter) % 10}" for r in rows]
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(rows) + 2), 4.4), constrained_layout=True)
-    bars = ax.bar(range(len(rows)), values, color=colours)
-    for bar, row in zip(bars, rows, strict=True):
-        if row.hct_ms is None:
-            bar.set_hatch("//")
-            ax.text(
-                bar.get_x() + bar.get_width() / 2,
-                0,
-                row.status.split(":")[0],
-                rotation=90,
-                ha="center",
-                va="bottom",
-                fontsize=7,
-            )
-    if rows and rows[0].hct_ms is not None:
-        ax.axhline(rows[0].hct_ms, ls="--", color="k", lw=0.8)
-        finite = [v for v in values if v > 0]
-        ax.set_ylim(0.9 * min(finite), 1.05 * max(finite))
-    ax.set_xticks(range(len(rows)), labels, rotation=60, ha="right", fontsize=7)
-    ax.set(ylabel="HCT [ms]", title="HCT per varied setting (dashed: baseline)")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return Path(path)
-
-
-def plot_trajectory_overlay(result: SensitivityResult, parameter: str, path: str | os.PathLike[str]) -> Path:
-    """Overlay of the head (HC) trajectories of the baseline and every value of one varied setting."""
-    import matplotlib.pyplot as plt
-
-    from pedcert.impact.compare import load_response
-
-    fig, ax = plt.subplots(figsize=(6.5, 4.8), constrained_layout=True)
-    selected = [r for r in result.rows if r.parameter in ("baseline", parameter) and r.hct_ms is not None]
-    for k, row in enumerate(selected):
-        response = load_response(result.out_dir / "cases" / row.key)
-        if k == 0 and response.outline is not None:
-            ax.plot(1e3 * response.outline[:, 0], 1e3 * response.outline[:, 1], color="0.6", lw=1.2)
-        if "HC" not in response.trajectories:
-            continue
-        hc = response.trajectories["HC"]
-        style = (
-            {"color": "k", "lw": 2.0, "ls": "--"} if row.parameter == "baseline" else {"color": f"C{k % 10}"}
-        )
-        ax.plot(1e3 * hc[:, 0], 1e3 * hc[:, 2], label=f"{row.value} (HCT {row.hct_ms:.1f} ms)", **style)
-        head = response.head_position_at_impact()
-        if head is not None:
-            ax.plot(1e3 * head[0], 1e3 * head[2], "o", mfc="none", color=style["color"])
-    ax.set(
-        xlabel="x, stationary vehicle [mm]", ylabel="z [mm]", title=f"head trajectories, varying {parameter}"
-    )
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return Path(path)

@@ -50,12 +50,13 @@ from pathlib import Path
 from typing import Any
 
 from pedcert.atomic import write_text
-from pedcert.errors import InputError, SolverError
+from pedcert.procedure.errors import DamagedCaseWarning, SweepError, SweepInputError
 
 __all__ = [
     "Case",
     "CaseOutcome",
     "DamagedCaseWarning",
+    "ExecutionSettings",
     "SweepError",
     "SweepInputError",
     "SweepResult",
@@ -71,16 +72,39 @@ CASE_FILE = "case.json"
 RESULT_FILE = "result.json"
 
 
-class SweepInputError(InputError):
-    """A sweep was set up wrongly: bad case key, clashing output folder, unreachable scheduler."""
+@dataclass(frozen=True)
+class ExecutionSettings:
+    """Where and how the cases of a sweep run (the same for every multi-case command).
 
+    Attributes
+    ----------
+    workers : int | None
+        Processes of the local pool (default: all cores); ignored with a scheduler or an executor.
+    scheduler : str | None
+        ``tcp://HOST:PORT`` of a Dask distributed scheduler to run on instead of the local pool.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    executor : concurrent.futures.Executor | None
+        Run on this executor (left open by the sweep), e.g. a ``LocalCluster`` client's or a thread pool.
+    """
 
-class DamagedCaseWarning(UserWarning):
-    """A finished case folder was damaged and is computed again; the message names it and what was wrong."""
+    workers: int | None = None
+    scheduler: str | None = None
+    progress: bool = True
+    executor: cf.Executor | None = None
 
-
-class SweepError(SolverError):
-    """Cases of a sweep failed and the caller asked for that to be an error."""
+    def __post_init__(self) -> None:
+        if self.workers is not None and (
+            isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1
+        ):
+            raise SweepInputError(
+                f"workers must be at least 1, got {self.workers!r}: pass --workers 1 or more"
+            )
+        if self.scheduler is not None and not _SCHEDULER.match(str(self.scheduler)):
+            raise SweepInputError(
+                f"scheduler address {self.scheduler!r} is not of the form tcp://HOST:PORT "
+                "(for example tcp://10.0.0.5:8786)"
+            )
 
 
 @dataclass(frozen=True)
@@ -433,10 +457,7 @@ def run_sweep(
     out_dir: str | os.PathLike[str],
     *,
     save: Callable[[Any, Path], None] = save_json_result,
-    executor: cf.Executor | None = None,
-    scheduler: str | None = None,
-    workers: int | None = None,
-    progress: bool = True,
+    execution: ExecutionSettings | None = None,
     description: str = "cases",
     mismatch: str = "error",
     check: Callable[[Path], str | None] | None = None,
@@ -455,12 +476,9 @@ def run_sweep(
     save : callable
         ``save(result, folder)`` writes one result into a fresh folder (default: ``result.json``). Runs in
         this process; the folder is renamed to ``cases/<key>`` only after it returns.
-    executor : concurrent.futures.Executor | None
-        Run on this executor (left open); otherwise one is opened with :func:`open_executor`.
-    scheduler, workers
-        Passed to :func:`open_executor` when no executor is given.
-    progress : bool
-        Show a tqdm progress bar on stderr.
+    execution : ExecutionSettings | None
+        Where the cases run: its executor (left open), or one opened with :func:`open_executor` from its
+        scheduler and workers (default: a local pool on all cores, with a progress bar).
     description : str
         The progress bar's label.
     mismatch : str
@@ -477,6 +495,8 @@ def run_sweep(
         One outcome per case; failures are listed, not raised (see :meth:`SweepResult.raise_if_failed`).
     """
     start = time.perf_counter()
+    execution = execution or ExecutionSettings()
+    executor = execution.executor
     if mismatch not in ("error", "recompute"):
         raise SweepInputError(f"mismatch={mismatch!r}: use 'error' or 'recompute'")
     cases = list(cases)
@@ -513,10 +533,12 @@ def run_sweep(
 
     with contextlib.ExitStack() as stack:
         if executor is None and pending:
-            executor = stack.enter_context(open_executor(scheduler, workers))
+            executor = stack.enter_context(open_executor(execution.scheduler, execution.workers))
         described = _describe(executor) if executor is not None else "no executor (all cases resumed)"
         if pending:
-            outcomes.update(_execute(function, pending, cases_dir, executor, save, progress, description))
+            outcomes.update(
+                _execute(function, pending, cases_dir, executor, save, execution.progress, description)
+            )
     for key, note in notes.items():
         outcomes[key] = dataclasses.replace(outcomes[key], note=note)
     result = SweepResult(out, tuple(outcomes[k] for k in keys), time.perf_counter() - start, described)

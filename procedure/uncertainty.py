@@ -30,21 +30,22 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from pedcert.atomic import atomic_path, write_text
-from pedcert.impact.errors import ImpactInputError
-from pedcert.impact.matrix import (
+from pedcert.atomic import write_text
+from pedcert.posture import posture_targets
+from pedcert.procedure.cases import (
     CaseSettings,
     PostureSpec,
-    _row_from_summary,
     case_key,
+    case_row,
     impact_case,
     run_impact_sweep,
 )
-from pedcert.impact.sweep import SweepResult
+from pedcert.procedure.errors import ProcedureInputError
+from pedcert.procedure.plots import plot_histogram
+from pedcert.procedure.sweep import ExecutionSettings, SweepResult
 
 __all__ = ["HctDistribution", "PostureTolerances", "UncertaintyResult", "run_uncertainty", "sample_postures"]
 
@@ -74,15 +75,15 @@ class PostureTolerances:
     def __post_init__(self) -> None:
         low, high = self.heel_to_heel_mm
         if not (0 < low <= high):
-            raise ImpactInputError(
+            raise ProcedureInputError(
                 f"heel-to-heel range {self.heel_to_heel_mm} mm must satisfy 0 < low <= high"
             )
         for name in self.released:
             if name in self.angle_deg:
-                raise ImpactInputError(f"target {name} is both varied and released: do one or the other")
+                raise ProcedureInputError(f"target {name} is both varied and released: do one or the other")
         for name, width in self.angle_deg.items():
             if name not in _ANGLES or not (math.isfinite(width) and width >= 0):
-                raise ImpactInputError(
+                raise ProcedureInputError(
                     f"angle tolerance {name}={width} deg: names are {list(_ANGLES)}, widths finite and >= 0"
                 )
 
@@ -96,13 +97,11 @@ def sample_postures(
     """Sample ``n`` postures (Latin hypercube) within the tolerances about a posture-table row."""
     from scipy.stats import qmc
 
-    from pedcert.posture.targets import posture_targets
-
     if n < 2:
-        raise ImpactInputError(f"--n {n}: sample at least 2 postures (200 gives a stable 5-95 % range)")
+        raise ProcedureInputError(f"--n {n}: sample at least 2 postures (200 gives a stable 5-95 % range)")
     base = base or PostureSpec()
     if base.posture_json is not None:
-        raise ImpactInputError(
+        raise ProcedureInputError(
             "posture uncertainty samples about a posture-table row: give MODEL:ID, not a file"
         )
     tolerances = tolerances or PostureTolerances()
@@ -154,7 +153,7 @@ class HctDistribution:
         """Statistics of a list of HCTs [ms]."""
         values = np.asarray(hcts_ms, dtype=float)
         if values.size < 2:
-            raise ImpactInputError(
+            raise ProcedureInputError(
                 f"only {values.size} sample(s) gave a head impact ({failed} failed): not enough for a "
                 "distribution; see the failures in the case folders"
             )
@@ -201,15 +200,10 @@ def run_uncertainty(
     tolerances: PostureTolerances | None = None,
     seed: int = 0,
     settings: CaseSettings | None = None,
-    executor: Any = None,
-    scheduler: str | None = None,
-    workers: int | None = None,
-    progress: bool = True,
+    execution: ExecutionSettings | None = None,
     plots: bool = True,
 ) -> UncertaintyResult:
     """Sample postures, run every case (resumable sweep), and write the HCT distribution and histogram."""
-    from pedcert.impact.result import read_summary
-
     out = Path(out_dir)
     samples = sample_postures(n, posture, tolerances, seed)
     cases = [
@@ -226,10 +220,7 @@ def run_uncertainty(
         cases,
         out,
         description="posture samples",
-        executor=executor,
-        scheduler=scheduler,
-        workers=workers,
-        progress=progress,
+        execution=execution,
     )
     hcts: list[float | None] = []
     failed = {o.key for o in sweep.failures}
@@ -238,7 +229,7 @@ def run_uncertainty(
         if case.key in failed or not folder.is_dir():
             hcts.append(None)
             continue
-        hcts.append(_row_from_summary(vehicle, speed_kmh, read_summary(folder)).hct_ms)
+        hcts.append(case_row(vehicle, speed_kmh, folder).hct_ms)
     valid = [h for h in hcts if h is not None]
     distribution = HctDistribution.of(valid, failed=len(hcts) - len(valid))
     result = UncertaintyResult(out, tuple(samples), tuple(hcts), distribution, sweep)
@@ -270,21 +261,3 @@ def _write_outputs(result: UncertaintyResult, plots: bool) -> None:
     write_text(result.out_dir / "uncertainty.json", json.dumps(stats, indent=2) + "\n")
     if plots:
         plot_histogram(result, result.out_dir / "hct_histogram.png")
-
-
-def plot_histogram(result: UncertaintyResult, path: str | os.PathLike[str]) -> Path:
-    """Histogram of the sampled HCTs with the mean and the 5-95 % range marked."""
-    import matplotlib.pyplot as plt
-
-    d = result.distribution
-    values = [h for h in result.hct_ms if h is not None]
-    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
-    ax.hist(values, bins=max(5, min(30, len(values) // 5)), color="C0", alpha=0.8)
-    ax.axvline(d.mean, color="k", label=f"mean {d.mean:.1f} ms")
-    ax.axvspan(d.p5, d.p95, color="0.5", alpha=0.2, label=f"5-95 %: {d.p5:.1f}-{d.p95:.1f} ms")
-    ax.set(xlabel="HCT [ms]", ylabel="samples", title=f"HCT over {d.n} sampled postures (SD {d.std:.2f} ms)")
-    ax.legend(fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return Path(path)

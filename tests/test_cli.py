@@ -12,6 +12,7 @@ import pytest
 import pedcert
 from pedcert import cli
 from pedcert.errors import InputError, PedcertError, SolverError
+from pedcert.procedure import demo
 
 
 def test_help_lists_every_command_with_one_line(capsys):
@@ -100,37 +101,37 @@ def test_python_dash_m_and_console_script_agree():
     assert bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
 
 
-def test_demo_reports_steps_not_built_yet(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli.DemoStep, "load", lambda self: None)
+def test_demo_runs_the_steps_in_order_with_a_shared_typed_context(tmp_path, capsys, monkeypatch):
+    seen = []
+
+    def step(name):
+        def run(context: demo.DemoContext) -> str:
+            seen.append((name, context.out_dir, sorted(context.figures)))
+            context.add_figure(name, context.out_dir / f"{name}.png", f"figure of {name}")
+            return f"{name} done"
+
+        return demo.DemoStep(name, f"the {name} step", run)
+
+    monkeypatch.setattr(demo, "DEMO_PLAN", (step("first"), step("second"), step("third")))
     assert cli.main(["demo", "-o", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
-    for step in cli.DEMO_PLAN:
-        assert f"[{step.name}] not built yet" in out, f"{step.name=}"
-    assert f"0 of {len(cli.DEMO_PLAN)} steps ran" in out
-    assert (tmp_path / "out").is_dir()
+    assert [name for name, _, _ in seen] == ["first", "second", "third"]
+    assert all(folder == tmp_path / "out" for _, folder, _ in seen)
+    assert [figures for _, _, figures in seen] == [[], ["first"], ["first", "second"]], (
+        "later steps see earlier"
+    )
+    assert "[second] second done" in out and "demo: 3 steps ran" in out
 
 
-def test_demo_runs_the_steps_in_order_with_a_shared_context(tmp_path, capsys, monkeypatch):
-    calls = []
+def test_a_failing_demo_step_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    def broken(context):
+        raise InputError("the demo fleet is unreadable: reinstall pedcert")
 
-    def fake_load(step):
-        def run(out_dir, context):
-            calls.append((step.name, out_dir, sorted(context)))
-            context[step.name] = True
-            return f"{step.name} done"
-
-        return run
-
-    monkeypatch.setattr(cli.DemoStep, "load", fake_load)
-    assert cli.main(["demo", "-o", str(tmp_path)]) == 0
-    names = [step.name for step in cli.DEMO_PLAN]
-    assert [name for name, _, _ in calls] == names
-    assert all(out_dir == tmp_path for _, out_dir, _ in calls)
-    assert [seen for _, _, seen in calls] == [sorted(names[:i]) for i in range(len(names))]
-    out = capsys.readouterr().out
-    assert f"{len(names)} of {len(names)} steps ran" in out and "not built yet" not in out
+    monkeypatch.setattr(demo, "DEMO_PLAN", (demo.DemoStep("broken", "fails", broken),))
+    assert cli.main(["demo", "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err == "pedcert: error: the demo fleet is unreadable: reinstall pedcert\n"
 
 
-def test_every_demo_step_is_built():
-    missing = [step.name for step in cli.DEMO_PLAN if step.load() is None]
-    assert not missing, f"demo steps without an implementation: {missing}"
+def test_the_demo_plan_covers_the_procedure():
+    assert [step.name for step in demo.DEMO_PLAN] == ["corridors", "posture", "impact", "report"]

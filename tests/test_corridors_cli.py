@@ -1,16 +1,17 @@
-"""``pedcert corridors build|fit`` and the corridors demo step."""
+"""``pedcert corridors build|fit``."""
 
 from __future__ import annotations
 
 import json
+from importlib.resources import files
 
 import pytest
 
 from pedcert import cli
-from pedcert.corridors import REGIONS, FitResult, load_fit, read_corridors_csv
 from pedcert.corridors import cli as corridors_cli
+from pedcert.corridors import load_fit, read_corridors_csv
 
-FLEET = str(corridors_cli.files("pedcert.corridors").joinpath("data", "demo_fleet.csv"))
+FLEET = str(files("pedcert.corridors").joinpath("data", "demo_fleet.csv"))
 
 
 def test_help_lists_build_and_fit(capsys):
@@ -94,19 +95,6 @@ def test_errors_are_one_line_and_exit_2(argv, capsys, tmp_path, monkeypatch):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("pedcert: error:") and err.count("\n") == 1 and "fix:" in err
-
-
-def test_demo_step_writes_outputs_and_context(tmp_path):
-    context: dict[str, object] = {}
-    summary = corridors_cli.demo(tmp_path, context)
-    assert "synthetic" in summary and "\n" not in summary
-    fits = context["foam_fits"]
-    assert set(fits) == {"spoiler", "bumper", "bonnet_leading_edge", "bonnet"}
-    assert all(isinstance(f, FitResult) for f in fits.values())
-    assert set(context["foam_parameters"]) == set(REGIONS)
-    for name in ("corridors.csv", "corridors_fit.png", "gv_foam.k", "fit_bumper.json"):
-        assert (tmp_path / name).stat().st_size > 0, name
-    assert "SYNTHETIC" in (tmp_path / "corridors.csv").read_text().splitlines()[1]
 
 
 def test_the_synthetic_label_travels_from_the_fleet_to_corridors_and_plot_titles(tmp_path, capsys):

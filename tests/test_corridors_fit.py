@@ -13,12 +13,12 @@ from pedcert.corridors import (
     CorridorInputError,
     ForceDeflectionCurve,
     build_corridors,
+    demo_fleet_curves,
     fit_region,
     layer_force,
     load_fit,
     published_parameters,
 )
-from pedcert.corridors.cli import demo_fleet_curves
 from pedcert.corridors.fit import (
     _BLOCK,
     FREE_PARAMETERS,

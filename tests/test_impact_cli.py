@@ -1,15 +1,13 @@
-"""``pedcert impact`` and the impact step of ``pedcert demo``."""
+"""``pedcert impact``."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import pytest
 
 from pedcert import cli
 from pedcert.impact import load_run
-from pedcert.impact.cli import demo
 from pedcert.posture import posture_targets, solve_posture
 
 
@@ -50,7 +48,9 @@ def test_impact_command_writes_the_run_folder(posture_file, tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "fragment"),
     [
-        (["--posture", "THUMS"], "MODEL:NUMBER"),
+        (["--posture", "THUMS"], "MODEL:ID"),
+        (["--posture", "THUMS:3", "--model", "GHBMC"], "disagree"),
+        (["--friction", "3"], "--friction 3 is outside 0-2"),
         (["--vehicle", "TRUCK"], "unknown vehicle category"),
         (["--speed-kmh", "-5"], "--speed-kmh"),
         (["--foam-fit", "hood=fit.json"], "REGION=fit.json"),
@@ -61,16 +61,3 @@ def test_bad_options_are_one_line_and_exit_2(argv, fragment, tmp_path, capsys):
     assert cli.main(["impact", *argv, "-o", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and fragment in err, err
-
-
-def test_demo_step_runs_fc_at_40_kmh(posture, tmp_path):
-    context: dict[str, object] = {"posture": posture}
-    line = demo(tmp_path, context)
-    assert line.startswith("FC 40 km/h THUMS:3: HCT ") and "\n" not in line
-    run = load_run(tmp_path / "impact_FC_40kmh")
-    assert run.hct == pytest.approx(0.139, rel=0.05)
-    assert (tmp_path / "impact_FC_40kmh" / "trajectories.png").is_file()
-    has_pyisomme = importlib.util.find_spec("pyisomme") is not None
-    assert (tmp_path / "impact_FC_40kmh" / "isomme").is_dir() == has_pyisomme
-    assert ("ISO-MME not written" in line) == (not has_pyisomme)
-    assert context["impact_run"].hct == run.hct

@@ -151,8 +151,7 @@ def test_placement_follows_procedure_section_4(pedestrian, system):
 # ---------------------------------------------------------------- integrator
 def test_free_flight_matches_mujoco_within_1mm(pedestrian, system):
     import mujoco  # a dev dependency: the cross-check must run, not be skipped
-
-    from pedcert.impact.mujoco_model import mujoco_body_joints, mujoco_state, pedestrian_mjcf
+    from mujoco_model import mujoco_body_joints, mujoco_state, pedestrian_mjcf  # benchmarks/ support code
 
     model = pedestrian.model
     rng = np.random.default_rng(0)

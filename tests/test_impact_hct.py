@@ -6,17 +6,21 @@ import numpy as np
 import pytest
 
 from pedcert.errors import InputError
-from pedcert.impact import compare, hct
+from pedcert.impact import hct
 from pedcert.impact.hct import FORCE_THRESHOLD, HctEstimate, TimeHistoryError, hct_from_time_histories
+from pedcert.procedure import timehistory
+from pedcert.procedure.errors import ComparisonInputError
 
 DT = 2e-4  # pedcert's default integrator step [s]
 
 
-def test_compare_uses_the_same_definition_and_error():
-    assert compare.hct_from_time_histories is hct.hct_from_time_histories
-    assert compare.HctEstimate is HctEstimate
-    assert issubclass(TimeHistoryError, compare.ComparisonInputError)
+def test_compare_uses_the_same_definition_and_its_errors_are_the_engines():
+    assert timehistory.hct_from_time_histories is hct.hct_from_time_histories
+    assert timehistory.HctEstimate is HctEstimate
     assert issubclass(TimeHistoryError, InputError)
+    assert not issubclass(TimeHistoryError, ComparisonInputError), "the engine knows nothing of comparisons"
+    with pytest.raises(ComparisonInputError, match="not finite at sample 1"):  # as a comparison reports it
+        timehistory.ModelResponse("bad", [0.0, 1.0, 2.0], {}, {"bumper": [0.0, np.nan, 1.0]})
 
 
 def test_first_non_zero_sample_below_the_floor_is_the_first_increase():

@@ -21,10 +21,12 @@ from pedcert.impact import (
     load_run,
     simulate,
 )
+from pedcert.impact.reference import REFERENCE_HCT as TABLE
+from pedcert.impact.reference import reference_hct
 from pedcert.posture import posture_targets, solve_posture
 
-#: Procedure section 6: HCT [s] of THUMS, posture 3, FC, friction 0.3.
-REFERENCE_HCT = {30: 0.1733, 40: 0.1390, 50: 0.1150}
+#: Procedure section 6: HCT [s] of THUMS, posture 3, FC, friction 0.3 (by speed [km/h]).
+REFERENCE_HCT = {int(speed): reference_hct("THUMS", "FC", speed) for speed in (30, 40, 50)}
 
 
 @pytest.fixture(scope="module")
@@ -49,11 +51,12 @@ def full_run(posture, fc):
     return simulate(fc, posture, 40 / 3.6)
 
 
-def test_hct_within_5_percent_of_the_calibration_table(hct_runs):
+def test_hct_within_3_percent_of_the_calibration_table(hct_runs):
+    """What CALIBRATION claims for the calibrated joint-stiffness factor, checked on today's model."""
     for kmh, reference in REFERENCE_HCT.items():
         result = hct_runs[kmh]
         assert result.head_impact, f"{kmh=}"
-        assert result.hct == pytest.approx(reference, rel=0.05), f"{kmh=} hct={result.hct * 1e3:.1f} ms"
+        assert result.hct == pytest.approx(reference, rel=0.03), f"{kmh=} hct={result.hct * 1e3:.1f} ms"
 
 
 def test_hct_falls_with_speed(hct_runs):
@@ -64,6 +67,14 @@ def test_hct_falls_with_speed(hct_runs):
 def test_calibration_is_documented():
     for name, entry in CALIBRATION.items():
         assert {"value", "unit", "what", "how"} <= set(entry), name
+    how = CALIBRATION["joint_stiffness_scale"]["how"]
+    quoted = " / ".join(f"{1e3 * TABLE[('THUMS', 'FC', s)]:.1f}" for s in (30.0, 40.0, 50.0))
+    assert quoted in how, "the calibration text quotes the reference table it was fitted to"
+
+
+def test_reference_table_is_the_procedure_table():
+    assert reference_hct("thums", "FC", 40) == 0.1390 and reference_hct("GHBMC", "FC", 50.0) == 0.1159
+    assert reference_hct("THUMS", "SUV", 40) is None
 
 
 @pytest.fixture(scope="module")
@@ -280,8 +291,8 @@ def test_compare_cli_on_damaged_inputs_prints_one_line_and_exits_2(saved_run, tm
 
 
 def test_damaged_isomme_data_set_raises_an_input_error(full_run, tmp_path):
-    from pedcert.impact.compare import read_response_isomme
     from pedcert.impact.isomme import IsoMmeReadError, write_isomme
+    from pedcert.procedure.timehistory import read_response_isomme
 
     folder = write_isomme(full_run, tmp_path / "iso")
     next((folder / "Channel").glob("*.001")).write_text("garbage\nxx\n")

@@ -1,7 +1,7 @@
 """Packaging: the wheel holds every subpackage and every package-data file, and installs working imports.
 
-The three top-level folders are installed as pedcert.corridors, pedcert.posture and pedcert.impact; no
-generic top-level name (corridors, posture, impact) may be installed.
+The four top-level folders are installed as pedcert.corridors, pedcert.posture, pedcert.impact and
+pedcert.procedure; no generic top-level name (corridors, posture, impact, procedure) may be installed.
 """
 
 from __future__ import annotations
@@ -16,7 +16,12 @@ import pytest
 
 from conftest import REPO, SHARED_REFERENCE
 
-SUBPACKAGES = {"pedcert.corridors": "corridors", "pedcert.posture": "posture", "pedcert.impact": "impact"}
+SUBPACKAGES = {
+    "pedcert.corridors": "corridors",
+    "pedcert.posture": "posture",
+    "pedcert.impact": "impact",
+    "pedcert.procedure": "procedure",
+}
 REFERENCE_DATA = {
     "pedcert.posture": "postures.csv",
     "pedcert.corridors": "gv_foam_parameters.csv",

@@ -1,4 +1,4 @@
-"""The ``pedcert posture`` command and the posture step of ``pedcert demo``."""
+"""The ``pedcert posture`` command."""
 
 from __future__ import annotations
 
@@ -7,8 +7,7 @@ import json
 import pytest
 
 from pedcert.cli import main
-from pedcert.posture import PostureResult, load_posture
-from pedcert.posture.cli import demo
+from pedcert.posture import load_posture
 
 
 def _one_line_error(capsys) -> str:
@@ -73,12 +72,3 @@ def test_all_rows_print_worst_residuals(capsys, tmp_path):
     assert stdout.count("THUMS posture") == 11 and stdout.count("GHBMC posture") == 3
     assert "MISSED" not in stdout
     assert len(list((tmp_path / "all").glob("*.json"))) == 14
-
-
-def test_demo_step_fills_the_context(tmp_path):
-    context: dict[str, object] = {}
-    summary = demo(tmp_path, context)
-    assert isinstance(context["posture"], PostureResult)
-    assert "THUMS posture 3" in summary and "\n" not in summary
-    for name in ("posture.json", "posture_landmarks.csv", "posture.png"):
-        assert (tmp_path / name).exists(), name

@@ -8,22 +8,19 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from pedcert.errors import InputError
-from pedcert.impact.compare import (
-    G0,
+from pedcert.impact.errors import TimeHistoryError
+from pedcert.impact.hct import hct_from_time_histories
+from pedcert.procedure.comparison import compare_responses
+from pedcert.procedure.errors import ComparisonInputError
+from pedcert.procedure.metrics import (
     SAE_J2868_CORRIDOR,
-    ComparisonInputError,
-    ModelResponse,
-    compare_responses,
-    hct_from_time_histories,
     head_impact_distance,
     iso18571_rating,
     path_length,
-    plot_overlays,
-    read_response_csv,
-    shift_time,
     trajectory_distances,
-    write_response_csv,
 )
+from pedcert.procedure.plots import plot_overlays
+from pedcert.procedure.timehistory import G0, ModelResponse, read_response_csv, shift_time, write_response_csv
 
 DT = 1e-4  # the procedure's output interval [s]
 
@@ -89,7 +86,7 @@ def test_h_definition_can_be_forced():
     np.testing.assert_allclose(by_force.h_from_acceleration, 0.1392, atol=DT, err_msg="still reported")
     by_acc = hct_from_time_histories(t, bumper, acc, head_force, h_definition="head_acceleration")
     assert by_acc.h_source == "head_acceleration"
-    with pytest.raises(ComparisonInputError, match="h_definition"):
+    with pytest.raises(TimeHistoryError, match="h_definition"):
         hct_from_time_histories(t, bumper, acc, h_definition="peak")
 
 
@@ -111,17 +108,17 @@ def test_no_head_impact_gives_none_not_an_error():
 
 def test_hct_input_errors_name_the_fix():
     t, bumper, acc, _ = synthetic_histories()
-    with pytest.raises(ComparisonInputError, match="head acceleration or the head-vehicle contact force"):
+    with pytest.raises(TimeHistoryError, match="head acceleration or the head-vehicle contact force"):
         hct_from_time_histories(t, bumper)
-    with pytest.raises(ComparisonInputError, match="never rises"):
+    with pytest.raises(TimeHistoryError, match="never rises"):
         hct_from_time_histories(t, np.zeros_like(t), acc)
-    with pytest.raises(ComparisonInputError, match=r"shape \(5,\)"):
+    with pytest.raises(TimeHistoryError, match=r"shape \(5,\)"):
         hct_from_time_histories(t, bumper[:5], acc)
-    with pytest.raises(ComparisonInputError, match="not strictly increasing at sample 3"):
+    with pytest.raises(TimeHistoryError, match="not strictly increasing at sample 3"):
         hct_from_time_histories(np.array([0.0, 1.0, 2.0, 2.0, 3.0]), np.ones(5), np.ones(5))
     bad = acc.copy()
     bad[7] = np.nan
-    with pytest.raises(ComparisonInputError, match="not finite at sample 7"):
+    with pytest.raises(TimeHistoryError, match="not finite at sample 7"):
         hct_from_time_histories(t, bumper, bad)
 
 
@@ -316,7 +313,8 @@ def test_isomme_channel_mapping_is_public_and_documented():
 
 
 def test_isomme_import_reads_the_channels_of_the_public_mapping(tmp_path, monkeypatch):
-    from pedcert.impact import compare, isomme
+    from pedcert.impact import isomme
+    from pedcert.procedure import timehistory
 
     ref = response()
     t = ref.time
@@ -329,7 +327,7 @@ def test_isomme_import_reads_the_channels_of_the_public_mapping(tmp_path, monkey
     channels[isomme.HEAD_FORCE_CHANNEL] = (t, ref.head_contact_force, "N")
     channels[isomme.HEAD_ACCELERATION_CHANNEL] = (t, ref.head_acceleration / G0, "g")
     monkeypatch.setattr(isomme, "read_isomme", lambda folder: channels)
-    back = compare.read_response_isomme(tmp_path / "FE_run")
+    back = timehistory.read_response_isomme(tmp_path / "FE_run")
     for sensor in ref.trajectories:
         np.testing.assert_allclose(back.trajectories[sensor], ref.trajectories[sensor], rtol=1e-12)
     for region in ref.forces:

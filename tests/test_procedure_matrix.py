@@ -14,17 +14,18 @@ import numpy as np
 import pytest
 
 from pedcert import cli
-from pedcert.impact import procedure_cli
-from pedcert.impact.compare import (
-    compare_sources,
-    load_response,
-    read_response_csv,
-    write_response_csv,
-)
-from pedcert.impact.errors import ImpactInputError
-from pedcert.impact.matrix import CaseSettings, PostureSpec, load_matrix, run_matrix
-from pedcert.impact.sensitivity import parse_variation, run_sensitivity
-from pedcert.impact.uncertainty import HctDistribution, sample_postures
+from pedcert.errors import InputError
+from pedcert.posture import load_posture, posture_targets, solve_posture
+from pedcert.procedure import cases as cases_module
+from pedcert.procedure.cases import CaseSettings, PostureSpec
+from pedcert.procedure.demo import DEMO_PLAN, DemoSettings, run_demo
+from pedcert.procedure.errors import ProcedureInputError
+from pedcert.procedure.matrix import load_matrix, run_matrix
+from pedcert.procedure.sensitivity import parse_variation, run_sensitivity
+from pedcert.procedure.sources import compare_sources
+from pedcert.procedure.sweep import ExecutionSettings
+from pedcert.procedure.timehistory import load_response, read_response_csv, write_response_csv
+from pedcert.procedure.uncertainty import HctDistribution, sample_postures
 
 FAST = CaseSettings(options={"stop_after_head_impact": 0.005})
 
@@ -80,7 +81,12 @@ def test_matrix_table_files_and_plots(matrix, capsys):
 
 def test_matrix_rerun_resumes_every_case(matrix):
     again = run_matrix(
-        matrix, vehicles=["FC"], speeds_kmh=[40, 50], settings=FAST, workers=1, progress=False, plots=False
+        matrix,
+        vehicles=["FC"],
+        speeds_kmh=[40, 50],
+        settings=FAST,
+        execution=ExecutionSettings(workers=1, progress=False),
+        plots=False,
     )
     assert [o.status for o in again.sweep.outcomes] == ["resumed", "resumed"]
     assert again.rows == load_matrix(matrix).rows
@@ -121,7 +127,10 @@ def test_compare_command_rejects_unknown_inputs(tmp_path, capsys):
 
 def test_sensitivity_over_friction(tmp_path):
     result = run_sensitivity(
-        tmp_path, [parse_variation("friction=0.2,0.3,0.5")], settings=FAST, workers=2, progress=False
+        tmp_path,
+        [parse_variation("friction=0.2,0.3,0.5")],
+        settings=FAST,
+        execution=ExecutionSettings(workers=2, progress=False),
     )
     assert [r.parameter for r in result.rows] == ["baseline", "friction", "friction", "friction"]
     assert len(result.sweep.outcomes) == 3, "friction=0.3 is the baseline case and must not run twice"
@@ -144,7 +153,7 @@ def test_sensitivity_over_friction(tmp_path):
     ],
 )
 def test_variation_parse_errors(text, message):
-    with pytest.raises(ImpactInputError, match=message):
+    with pytest.raises(InputError, match=message):
         parse_variation(text)
 
 
@@ -170,7 +179,7 @@ def test_posture_samples_stay_within_the_tolerances():
     assert sample_postures(5, seed=7) == sample_postures(5, seed=7), (
         "seeded: a rerun resumes the same samples"
     )
-    with pytest.raises(ImpactInputError, match="at least 2"):
+    with pytest.raises(ProcedureInputError, match="at least 2"):
         sample_postures(1)
 
 
@@ -181,7 +190,7 @@ def test_hct_distribution_statistics():
     )
     assert d.p5 == pytest.approx(140.2) and d.p95 == pytest.approx(143.8)
     assert "1 failed" in d.line()
-    with pytest.raises(ImpactInputError, match="not enough"):
+    with pytest.raises(ProcedureInputError, match="not enough"):
         HctDistribution.of([140.0])
 
 
@@ -216,26 +225,32 @@ def test_uncertainty_command_at_reduced_size(tmp_path, capsys):
     assert json.loads((tmp_path / "uncertainty.json").read_text()) == stats
 
 
-def test_demo_step_writes_the_report(tmp_path, monkeypatch, matrix):
-    monkeypatch.setattr(procedure_cli, "DEMO_VEHICLES", ("FC",))
-    monkeypatch.setattr(procedure_cli, "DEMO_SPEEDS_KMH", (40.0, 50.0))
-    monkeypatch.setattr(procedure_cli, "DEMO_SETTINGS", FAST)
+def test_demo_report_step_writes_the_report(tmp_path, matrix):
+    settings = DemoSettings(
+        vehicles=("FC",),
+        speeds_kmh=(40.0, 50.0),
+        matrix_settings=FAST,
+        execution=ExecutionSettings(workers=2, progress=False),
+    )
     # Reuse the module's matrix cases: the demo resumes them (same params) instead of recomputing.
     (tmp_path / "matrix").symlink_to(matrix, target_is_directory=True)
-    summary = procedure_cli.demo(tmp_path, {})
+    report_step = next(step for step in DEMO_PLAN if step.name == "report")
+    ((step, summary, seconds),) = run_demo(tmp_path, settings, steps=[report_step])
+    assert step is report_step and seconds > 0
     assert "2 of 2 load cases with head impact" in summary
     page = (tmp_path / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 2
     assert "reference_hct_ms" in page and "<td>139.0</td>" in page
+    assert "corridors step wrote no results" in page, "a step that did not run is said, not hidden"
 
 
 def test_iso_mme_data_set_reads_back_as_the_run(matrix, tmp_path):
     pytest.importorskip(
         "pyisomme", reason="pyisomme is installed separately (pip install --no-deps pyisomme)"
     )
-    from pedcert.impact.compare import open_source
     from pedcert.impact.isomme import write_isomme
     from pedcert.impact.result import load_run
+    from pedcert.procedure.sources import open_source
 
     run_folder = matrix / "cases" / "FC_40kmh"
     write_isomme(load_run(run_folder), tmp_path / "FC_40kmh")
@@ -265,7 +280,11 @@ def test_a_failing_case_is_listed_in_the_matrix_and_the_rest_is_kept(tmp_path):
     # An option the worker's simulate() rejects (the command line checks it up front; the library does not).
     broken = CaseSettings(options={"stop_after_head_impact": -1.0})
     result = run_matrix(
-        tmp_path, vehicles=["FC"], speeds_kmh=[40], settings=broken, workers=1, progress=False
+        tmp_path,
+        vehicles=["FC"],
+        speeds_kmh=[40],
+        settings=broken,
+        execution=ExecutionSettings(workers=1, progress=False),
     )
     (row,) = result.rows
     assert row.status.startswith("failed: ImpactInputError") and row.hct_ms is None
@@ -276,24 +295,19 @@ def test_a_failing_case_is_listed_in_the_matrix_and_the_rest_is_kept(tmp_path):
 
 
 def test_a_solved_posture_travels_as_payload_named_by_its_digest(tmp_path):
-    from pedcert.impact import matrix as matrix_module
-    from pedcert.posture.result import load_posture
-    from pedcert.posture.solver import solve_posture
-    from pedcert.posture.targets import posture_targets
-
     solved = solve_posture(posture_targets("THUMS", 3))
     spec = PostureSpec.from_result(solved)
-    case = matrix_module.impact_case("FC_40kmh", "FC", 40.0, spec)
+    case = cases_module.impact_case("FC_40kmh", "FC", 40.0, spec)
     assert case.params["posture"]["sha256"] == spec.digest and "posture_json" not in case.params
     assert json.loads(case.payload["posture_json"])["q"] == pytest.approx(list(solved.q))
     worker_spec = {**case.params["posture"], "json": case.payload["posture_json"]}
-    on_worker = matrix_module._posture(json.dumps(worker_spec, sort_keys=True))
+    on_worker = cases_module._posture(json.dumps(worker_spec, sort_keys=True))
     np.testing.assert_allclose(on_worker.q, solved.q, atol=1e-12, err_msg="posture rebuilt on the worker")
     solved.save_json(tmp_path / "posture.json")
     from_file = PostureSpec.from_file(tmp_path / "posture.json")
     assert from_file.digest == spec.digest, "the digest ignores nothing but the solver's statistics"
     np.testing.assert_allclose(load_posture(tmp_path / "posture.json").q, solved.q, atol=1e-12)
-    with pytest.raises(ImpactInputError, match="released targets"):
+    with pytest.raises(ProcedureInputError, match="released targets"):
         PostureSpec("THUMS", 3, released=("nope",))
 
 
@@ -330,7 +344,7 @@ def test_reading_a_damaged_matrix_folder_is_one_line_naming_the_file_and_the_fix
     shutil.copytree(matrix, out)
     key, name, text = damage
     (out / "cases" / key / name).write_text(text)
-    with pytest.raises(ImpactInputError, match=re.escape(message)) as error:
+    with pytest.raises(InputError, match=re.escape(message)) as error:
         load_matrix(out)
     assert f"delete {out / 'cases' / key}" in str(error.value)
     if name == "summary.json":  # compare reads the run folders: the same error, through the command line
@@ -376,15 +390,15 @@ def test_a_bad_posture_file_is_one_line_before_any_case_runs(tmp_path, capsys, c
     ("args", "message"),
     [
         (["matrix", "--vehicles", "XX"], "vehicle 'XX' is not an embedded category"),
-        (["matrix", "--vehicles", "FC", "--speeds-kmh", "0"], "speed 0.0 km/h is outside 0-120 km/h"),
-        (["matrix", "--vehicles", "FC", "--speeds-kmh", "-40"], "speed -40.0 km/h is outside"),
+        (["matrix", "--vehicles", "FC", "--speeds-kmh", "0"], "--speeds-kmh 0 is outside 0-120 km/h"),
+        (["matrix", "--vehicles", "FC", "--speeds-kmh", "-40"], "--speeds-kmh -40 is outside"),
         (["matrix", "--vehicles", "FC", "--posture", "99"], "posture 99 is not in the table for THUMS"),
         (["matrix", "--vehicles", "FC", "--model", "NOPE"], "model 'NOPE' is not in the posture table"),
-        (["matrix", "--vehicles", "FC", "--friction", "-1"], "friction -1.0 is outside 0-2"),
+        (["matrix", "--vehicles", "FC", "--friction", "-1"], "--friction -1 is outside 0-2"),
         (["matrix", "--vehicles", "FC", "--workers", "0"], "workers must be at least 1"),
         (["matrix", "--stop-after-head-impact-ms", "-1"], "--stop-after-head-impact-ms -1"),
-        (["matrix", "--t-end-ms", "0"], "t_end 0.0 ms is outside 0-1000 ms"),
-        (["matrix", "--dt-ms", "-0.1"], "dt -0.1 ms is outside 0.001-2 ms"),
+        (["matrix", "--t-end-ms", "0"], "--t-end-ms 0 is outside 0-1000 ms"),
+        (["matrix", "--dt-ms", "-0.1"], "--dt-ms -0.1 is outside 0.001-2 ms"),
         (["sensitivity", "--vary", "friction=0.2,-1"], "--vary friction=-1: friction -1.0 is outside 0-2"),
         (["sensitivity", "--vary", "ground-friction=5"], "ground friction 5.0 is outside 0-2"),
         (["sensitivity", "--vary", "dt-ms=0"], "--vary dt-ms=0: dt 0.0 ms is outside"),
@@ -398,11 +412,11 @@ def test_a_bad_posture_file_is_one_line_before_any_case_runs(tmp_path, capsys, c
         (["sensitivity", "--vary", "option.gravity=maybe"], "gravity='maybe' must be true or false"),
         (["sensitivity", "--vary", "option.stop_after_head_impact=soon"], "must be a finite number"),
         (["sensitivity", "--vehicle", "XX", "--vary", "friction=0.2"], "vehicle 'XX' is not an embedded"),
-        (["sensitivity", "--speed-kmh", "0", "--vary", "friction=0.2"], "speed 0.0 km/h is outside"),
+        (["sensitivity", "--speed-kmh", "0", "--vary", "friction=0.2"], "--speed-kmh 0 is outside"),
         (["uncertainty", "--n", "0"], "--n 0: sample at least 2 postures"),
         (["uncertainty", "--n", "-5"], "--n -5: sample at least 2 postures"),
         (["uncertainty", "--vehicle", "XX", "--n", "3"], "vehicle 'XX' is not an embedded"),
-        (["uncertainty", "--speed-kmh", "-1", "--n", "3"], "speed -1.0 km/h is outside"),
+        (["uncertainty", "--speed-kmh", "-1", "--n", "3"], "--speed-kmh -1 is outside"),
         (["uncertainty", "--posture", "99", "--n", "3"], "posture 99 is not in the table"),
         (["uncertainty", "--posture-file", "x.json", "--n", "3"], "does not exist"),
     ],

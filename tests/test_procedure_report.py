@@ -8,7 +8,15 @@ import re
 import matplotlib.pyplot as plt
 import pytest
 
-from pedcert.impact.report import Image, ReportInputError, Section, Table, Text, render_report, write_report
+from pedcert.procedure.report import (
+    Image,
+    ReportInputError,
+    Section,
+    Table,
+    Text,
+    render_report,
+    write_report,
+)
 
 
 def _figure_png():

@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pedcert.impact.sweep import (
+from pedcert.procedure.sweep import (
     Case,
     DamagedCaseWarning,
+    ExecutionSettings,
     SweepError,
     SweepInputError,
     load_json_result,
@@ -62,7 +63,9 @@ def _results(result):
 
 
 def test_local_pool_runs_every_case_and_writes_case_folders(tmp_path):
-    result = run_sweep(oscillator_case, _cases(4), tmp_path, workers=2, progress=False)
+    result = run_sweep(
+        oscillator_case, _cases(4), tmp_path, execution=ExecutionSettings(workers=2, progress=False)
+    )
     assert [o.status for o in result.outcomes] == ["done"] * 4
     assert not result.failures
     for case in _cases(4):
@@ -83,13 +86,18 @@ def test_dask_local_cluster_gives_results_identical_to_the_local_pool(tmp_path):
     # The workers of a LocalCluster are fresh processes that cannot import this test module by name.
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     cases = _cases(6)
-    local = run_sweep(oscillator_case, cases, tmp_path / "local", workers=2, progress=False)
+    local = run_sweep(
+        oscillator_case, cases, tmp_path / "local", execution=ExecutionSettings(workers=2, progress=False)
+    )
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
     ) as cluster:
         # The --scheduler path: connect to the cluster by its tcp:// address.
         dask = run_sweep(
-            oscillator_case, cases, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False
+            oscillator_case,
+            cases,
+            tmp_path / "dask",
+            execution=ExecutionSettings(scheduler=cluster.scheduler_address, progress=False),
         )
     assert dask.executor == f"Dask cluster at {cluster.scheduler_address} (2 workers)"
     assert len(dask.computed) == len(cases)
@@ -116,7 +124,9 @@ def test_unreachable_scheduler_names_the_fix(tmp_path):
 def test_failing_case_is_recorded_and_the_others_go_on(tmp_path):
     cases = _cases(3)
     cases[1] = Case(cases[1].key, {**cases[1].params, "fail": True})
-    result = run_sweep(oscillator_case, cases, tmp_path, workers=2, progress=False)
+    result = run_sweep(
+        oscillator_case, cases, tmp_path, execution=ExecutionSettings(workers=2, progress=False)
+    )
     assert [o.status for o in result.outcomes] == ["done", "failed", "done"]
     (failure,) = result.failures
     assert failure.error == "ValueError: case asked to fail with k=150.0"
@@ -129,9 +139,16 @@ def test_failing_case_is_recorded_and_the_others_go_on(tmp_path):
     # Fixed and rerun: only the failed case is computed, and its failure record goes away.
     cases[1] = Case(cases[1].key, {**cases[1].params, "fail": False})
     with pytest.raises(SweepInputError, match="computed with other settings"):
-        run_sweep(oscillator_case, [Case(cases[0].key, {"k": 1.0})], tmp_path, workers=1, progress=False)
+        run_sweep(
+            oscillator_case,
+            [Case(cases[0].key, {"k": 1.0})],
+            tmp_path,
+            execution=ExecutionSettings(workers=1, progress=False),
+        )
     cases[1] = Case(cases[1].key, {k: v for k, v in cases[1].params.items() if k != "fail"})
-    again = run_sweep(oscillator_case, cases, tmp_path, workers=1, progress=False)
+    again = run_sweep(
+        oscillator_case, cases, tmp_path, execution=ExecutionSettings(workers=1, progress=False)
+    )
     assert [o.status for o in again.outcomes] == ["resumed", "done", "resumed"]
     assert not (tmp_path / "cases" / f"{failure.key}.failed.json").exists()
 
@@ -145,9 +162,9 @@ def test_a_sweep_killed_part_way_resumes_without_recomputing_finished_cases(tmp_
         import sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_procedure_sweep import _cases, counting_case
-        from pedcert.impact.sweep import run_sweep
+        from pedcert.procedure.sweep import ExecutionSettings, run_sweep
         run_sweep(counting_case, _cases({n_cases}, log={str(log)!r}, sleep=0.3), {str(out)!r},
-                  workers=1, progress=False)
+                  execution=ExecutionSettings(workers=1, progress=False))
         """
     )
     process = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
@@ -168,7 +185,10 @@ def test_a_sweep_killed_part_way_resumes_without_recomputing_finished_cases(tmp_
 
     with cf.ThreadPoolExecutor(1) as pool:  # same process: the call log is exact
         result = run_sweep(
-            counting_case, _cases(n_cases, log=str(log), sleep=0.3), out, executor=pool, progress=False
+            counting_case,
+            _cases(n_cases, log=str(log), sleep=0.3),
+            out,
+            execution=ExecutionSettings(executor=pool, progress=False),
         )
     resumed = {o.key for o in result.resumed}
     assert resumed == finished
@@ -185,20 +205,34 @@ def test_payload_reaches_the_function_but_not_the_record_and_mismatch_policy(tmp
     case = Case("k1", {"k": 100.0, "c": 2.0, "digest": "abc"}, payload={"v0": 3.0})
     expected = oscillator_case({**case.params, "v0": 3.0})["peak"]
     with cf.ThreadPoolExecutor(1) as pool:
-        first = run_sweep(oscillator_case, [case], tmp_path, executor=pool, progress=False)
+        first = run_sweep(
+            oscillator_case, [case], tmp_path, execution=ExecutionSettings(executor=pool, progress=False)
+        )
         assert load_json_result(first.folders["k1"])["peak"] == expected
         record = json.loads((tmp_path / "cases" / "k1" / "case.json").read_text())
         assert "v0" not in record["params"]
         # Same params, other payload: resumed (the digest in params is what identifies the inputs).
         same = run_sweep(
-            oscillator_case, [Case("k1", case.params, {"v0": 9.0})], tmp_path, executor=pool, progress=False
+            oscillator_case,
+            [Case("k1", case.params, {"v0": 9.0})],
+            tmp_path,
+            execution=ExecutionSettings(executor=pool, progress=False),
         )
         assert same.outcomes[0].status == "resumed"
         changed = Case("k1", {**case.params, "digest": "def"}, payload={"v0": 1.0})
         with pytest.raises(SweepInputError, match='digest: "abc" then, "def" now'):
-            run_sweep(oscillator_case, [changed], tmp_path, executor=pool, progress=False)
+            run_sweep(
+                oscillator_case,
+                [changed],
+                tmp_path,
+                execution=ExecutionSettings(executor=pool, progress=False),
+            )
         redone = run_sweep(
-            oscillator_case, [changed], tmp_path, executor=pool, progress=False, mismatch="recompute"
+            oscillator_case,
+            [changed],
+            tmp_path,
+            execution=ExecutionSettings(executor=pool, progress=False),
+            mismatch="recompute",
         )
     assert redone.outcomes[0].status == "done"
     got = load_json_result(redone.folders["k1"])["peak"]
@@ -215,7 +249,12 @@ def test_non_json_params_and_duplicate_keys_are_rejected(tmp_path):
     with pytest.raises(SweepInputError, match="JSON-able"):
         Case("a", {"x": object()})
     with pytest.raises(SweepInputError, match="unique"):
-        run_sweep(oscillator_case, [Case("a", {}), Case("a", {})], tmp_path, progress=False)
+        run_sweep(
+            oscillator_case,
+            [Case("a", {}), Case("a", {})],
+            tmp_path,
+            execution=ExecutionSettings(progress=False),
+        )
 
 
 def test_failure_of_the_save_callback_is_recorded_and_leaves_no_folder(tmp_path):
@@ -225,7 +264,11 @@ def test_failure_of_the_save_callback_is_recorded_and_leaves_no_folder(tmp_path)
 
     with cf.ThreadPoolExecutor(1) as pool:
         result = run_sweep(
-            oscillator_case, _cases(1), tmp_path, save=broken_save, executor=pool, progress=False
+            oscillator_case,
+            _cases(1),
+            tmp_path,
+            save=broken_save,
+            execution=ExecutionSettings(executor=pool, progress=False),
         )
     (failure,) = result.failures
     assert "saving the result failed: OSError: disk full" in failure.error
@@ -239,12 +282,13 @@ def test_ctrl_c_stops_the_local_pool_at_once_and_keeps_finished_cases(tmp_path):
         import sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_procedure_sweep import Case, counting_case
-        from pedcert.impact.sweep import run_sweep
+        from pedcert.procedure.sweep import ExecutionSettings, run_sweep
         cases = [Case("quick", {{"k": 1.0, "c": 1.0, "v0": 1.0, "log": {str(log)!r}}})]
         slow = {{"c": 1.0, "v0": 1.0, "log": {str(log)!r}, "sleep": 30.0}}
         cases += [Case(f"slow{{k}}", {{"k": 1.0 + k, **slow}}) for k in range(1, 3)]
         try:
-            run_sweep(counting_case, cases, {str(out)!r}, workers=2, progress=False)
+            settings = ExecutionSettings(workers=2, progress=False)
+            run_sweep(counting_case, cases, {str(out)!r}, execution=settings)
         except KeyboardInterrupt:
             sys.exit(130)
         """
@@ -281,10 +325,14 @@ def test_ctrl_c_stops_the_local_pool_at_once_and_keeps_finished_cases(tmp_path):
 def test_a_damaged_case_folder_is_computed_again_with_a_warning(tmp_path, damage, what):
     cases = _cases(3)
     with cf.ThreadPoolExecutor(1) as pool:
-        run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False)
+        run_sweep(
+            oscillator_case, cases, tmp_path, execution=ExecutionSettings(executor=pool, progress=False)
+        )
         damage(tmp_path / "cases" / "k150")
         with pytest.warns(DamagedCaseWarning, match=f"case k150: its folder was damaged .*{what}"):
-            again = run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False)
+            again = run_sweep(
+                oscillator_case, cases, tmp_path, execution=ExecutionSettings(executor=pool, progress=False)
+            )
     assert [o.status for o in again.outcomes] == ["resumed", "done", "resumed"]
     assert again.outcomes[1].note.endswith("computed again") and what in again.outcomes[1].note
     assert "RECOMPUTED k150: its folder was damaged" in again.summary()
@@ -304,10 +352,28 @@ def test_the_check_callback_sends_a_damaged_result_back_to_the_workers(tmp_path)
 
     cases = _cases(2)
     with cf.ThreadPoolExecutor(1) as pool:
-        run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False, check=check)
+        run_sweep(
+            oscillator_case,
+            cases,
+            tmp_path,
+            execution=ExecutionSettings(executor=pool, progress=False),
+            check=check,
+        )
         (tmp_path / "cases" / "k100" / "result.json").write_text("{trunc")
         with pytest.warns(DamagedCaseWarning, match="result.json cannot be read back"):
-            again = run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False, check=check)
+            again = run_sweep(
+                oscillator_case,
+                cases,
+                tmp_path,
+                execution=ExecutionSettings(executor=pool, progress=False),
+                check=check,
+            )
         assert [o.status for o in again.outcomes] == ["done", "resumed"]
-        third = run_sweep(oscillator_case, cases, tmp_path, executor=pool, progress=False, check=check)
+        third = run_sweep(
+            oscillator_case,
+            cases,
+            tmp_path,
+            execution=ExecutionSettings(executor=pool, progress=False),
+            check=check,
+        )
     assert [o.status for o in third.outcomes] == ["resumed", "resumed"] and not third.outcomes[0].note

@@ -1,0 +1,86 @@
+"""The procedure at scale: load-case matrix, sensitivity and uncertainty studies, comparison, report, demo.
+
+Typical use::
+
+    from pedcert.procedure import ExecutionSettings, PostureSpec, run_matrix
+
+    matrix = run_matrix("matrix", posture=PostureSpec("THUMS", 3), execution=ExecutionSettings(workers=2))
+    print(matrix.table().markdown())  # HCT, C, H, head WAD, head impact speed per vehicle and speed
+
+Modules, one concept each: :mod:`~pedcert.procedure.cases` (one impact case: posture, settings, params, the
+worker), :mod:`~pedcert.procedure.sweep` (the resumable case runner on any executor),
+:mod:`~pedcert.procedure.matrix`, :mod:`~pedcert.procedure.sensitivity`,
+:mod:`~pedcert.procedure.uncertainty` (the studies), :mod:`~pedcert.procedure.timehistory` (a model's
+time histories and their import), :mod:`~pedcert.procedure.metrics`, :mod:`~pedcert.procedure.comparison`,
+:mod:`~pedcert.procedure.sources` (the objective comparison), :mod:`~pedcert.procedure.report` (the HTML
+report), :mod:`~pedcert.procedure.plots` (the procedure's figures), :mod:`~pedcert.procedure.demo`
+(``pedcert demo``), :mod:`~pedcert.procedure.cli` (the commands), :mod:`~pedcert.procedure.errors`.
+
+Dependencies run one way: this package uses :mod:`pedcert.impact`, :mod:`pedcert.posture` and
+:mod:`pedcert.corridors`; none of them imports it.
+"""
+
+from pedcert.procedure.cases import CaseRow, CaseSettings, PostureSpec
+from pedcert.procedure.comparison import ModelComparison, compare_responses, comparison_table
+from pedcert.procedure.demo import DemoSettings, run_demo
+from pedcert.procedure.errors import (
+    ComparisonInputError,
+    DamagedCaseWarning,
+    ProcedureInputError,
+    ReportInputError,
+    SweepError,
+    SweepInputError,
+)
+from pedcert.procedure.matrix import SPEEDS_KMH, MatrixResult, load_matrix, run_matrix
+from pedcert.procedure.report import Image, Section, Table, Text, write_report
+from pedcert.procedure.sensitivity import SensitivityResult, Variation, parse_variation, run_sensitivity
+from pedcert.procedure.sources import compare_sources, open_source
+from pedcert.procedure.sweep import Case, ExecutionSettings, SweepResult, run_sweep
+from pedcert.procedure.timehistory import ModelResponse, load_response, read_response_csv
+from pedcert.procedure.uncertainty import PostureTolerances, UncertaintyResult, run_uncertainty
+
+#: ``compare(reference, other, out_dir)``: compare two sides case by case (:func:`compare_sources`).
+compare = compare_sources
+
+__all__ = [
+    "SPEEDS_KMH",
+    "Case",
+    "CaseRow",
+    "CaseSettings",
+    "ComparisonInputError",
+    "DamagedCaseWarning",
+    "DemoSettings",
+    "ExecutionSettings",
+    "Image",
+    "MatrixResult",
+    "ModelComparison",
+    "ModelResponse",
+    "PostureSpec",
+    "PostureTolerances",
+    "ProcedureInputError",
+    "ReportInputError",
+    "Section",
+    "SensitivityResult",
+    "SweepError",
+    "SweepInputError",
+    "SweepResult",
+    "Table",
+    "Text",
+    "UncertaintyResult",
+    "Variation",
+    "compare",
+    "compare_responses",
+    "compare_sources",
+    "comparison_table",
+    "load_matrix",
+    "load_response",
+    "open_source",
+    "parse_variation",
+    "read_response_csv",
+    "run_demo",
+    "run_matrix",
+    "run_sensitivity",
+    "run_sweep",
+    "run_uncertainty",
+    "write_report",
+]

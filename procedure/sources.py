@@ -1,0 +1,111 @@
+"""What ``pedcert compare`` reads as one side, and the comparison of two sides case by case.
+
+A side is a pedcert run folder, a matrix or study folder (``cases/<key>/``), an FE result CSV, a folder of
+such CSVs named by case (``FC_40kmh.csv``) or an ISO-MME data set (:func:`open_source`).
+:func:`compare_sources` pairs the cases of two sides and writes ``comparison.json``, ``comparison.md`` and
+the overlays.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pedcert.atomic import write_text
+from pedcert.procedure.comparison import ModelComparison, compare_responses, comparison_table
+from pedcert.procedure.errors import ComparisonInputError
+from pedcert.procedure.plots import plot_overlays
+from pedcert.procedure.timehistory import (
+    ModelResponse,
+    first_contact_time,
+    load_response,
+    read_response_csv,
+    read_response_isomme,
+    shift_time,
+)
+
+__all__ = ["compare_sources", "open_source"]
+
+#: Files that make a folder a pedcert run folder (written by ImpactResult.save); one is enough to say so.
+_RUN_FILES = ("summary.json", "run.npz")
+
+
+def open_source(path: str | Path) -> dict[str, ModelResponse]:
+    """Read what ``pedcert compare`` accepts as one side, keyed by case (``FC_40kmh``).
+
+    - a pedcert run folder (``summary.json`` and ``run.npz``): one response, keyed by its own folder name;
+    - a pedcert matrix or study folder (``cases/<key>/``): one response per finished case;
+    - an FE result exported to CSV: one response keyed by the file name without ``.csv``;
+    - a folder of such CSV files (one per case, named by case key, e.g. ``FC_40kmh.csv``);
+    - an ISO-MME data set (``.mme``): needs ``pyisomme``.
+    """
+    path = Path(path)
+    if path.is_file() and path.suffix.lower() == ".csv":
+        return {path.stem: read_response_csv(path)}
+    if path.suffix.lower() == ".mme" or (path.is_dir() and any(path.glob("*.mme"))):
+        return {path.stem: read_response_isomme(path)}
+    if path.is_dir() and any((path / name).is_file() for name in _RUN_FILES):
+        return {path.name: load_response(path)}  # load_run says what an incomplete run folder lacks
+    if path.is_dir() and (path / "cases").is_dir():
+        found = {
+            d.name: load_response(d)
+            for d in sorted((path / "cases").iterdir())
+            if d.is_dir() and any((d / name).is_file() for name in _RUN_FILES)
+        }
+        if found:
+            return found
+    if path.is_dir() and any(path.glob("*.csv")):
+        return {p.stem: read_response_csv(p) for p in sorted(path.glob("*.csv"))}
+    raise ComparisonInputError(
+        f"{path} is neither a pedcert run folder (summary.json), a matrix folder (cases/), an FE result CSV, "
+        "a folder of CSV files nor an ISO-MME data set (.mme): give one of those"
+    )
+
+
+def compare_sources(
+    reference: str | Path,
+    other: str | Path,
+    out_dir: str | Path,
+    *,
+    rate: bool = True,
+    plots: bool = True,
+    align_on_contact: bool = False,
+) -> dict[str, ModelComparison]:
+    """Compare two sides (see :func:`open_source`) case by case and write the outputs to ``out_dir``.
+
+    Cases are paired by key; when each side holds exactly one response they are paired whatever their keys.
+    Writes ``comparison.json`` (every figure, edge units), ``comparison.md`` (the table) and, with ``plots``,
+    ``overlay_<key>.png``. ``align_on_contact`` shifts each B in time onto A's first bumper contact.
+    """
+    a, b = open_source(reference), open_source(other)
+    if len(a) == 1 and len(b) == 1:
+        pairs = {
+            next(iter(a)) if next(iter(a)) == next(iter(b)) else f"{next(iter(a))}-vs-{next(iter(b))}": (
+                next(iter(a.values())),
+                next(iter(b.values())),
+            )
+        }
+    else:
+        common = [k for k in a if k in b]
+        if not common:
+            raise ComparisonInputError(
+                f"{reference} holds cases {sorted(a)} and {other} holds {sorted(b)}: no case in common; "
+                "name the FE files by case key (FC_40kmh.csv) or compare two single runs"
+            )
+        pairs = {k: (a[k], b[k]) for k in common}
+    out = Path(out_dir)
+    if align_on_contact:  # shifted once, so that the overlays show what was compared
+        pairs = {
+            k: (ra, shift_time(rb, first_contact_time(ra) - first_contact_time(rb)))
+            for k, (ra, rb) in pairs.items()
+        }
+    comparisons = {key: compare_responses(ra, rb, rate=rate) for key, (ra, rb) in pairs.items()}
+    write_text(
+        out / "comparison.json",
+        json.dumps({key: c.summary() for key, c in comparisons.items()}, indent=2) + "\n",
+    )
+    write_text(out / "comparison.md", comparison_table(comparisons).markdown())
+    if plots:
+        for key, (ra, rb) in pairs.items():
+            plot_overlays(ra, rb, out / f"overlay_{key}.png")
+    return comparisons
