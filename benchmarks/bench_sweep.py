@@ -22,6 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from pedcert.impact import CATEGORIES
 from pedcert.procedure.cases import PostureSpec, case_key, impact_case, run_impact_case, save_impact_result
 from pedcert.procedure.sweep import ExecutionSettings, run_sweep
 
@@ -56,7 +57,7 @@ def _throughput(executor, workers, posture, cases, root: Path, label: str) -> tu
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--vehicles", nargs="+", default=["FC", "MPV", "RDS", "SUV"])
+    parser.add_argument("--vehicles", nargs="+", default=list(CATEGORIES))
     parser.add_argument("--speeds-kmh", nargs="+", type=float, default=[40.0, 50.0])
     args = parser.parse_args()
 

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from pedcert.corridors import published_parameters
 from pedcert.impact.bezier import BezierProfile, ProfileDistance
 from pedcert.impact.errors import ImpactInputError
 
@@ -191,8 +192,6 @@ class GenericVehicle:
 
     def foam_parameters(self) -> dict[str, Any]:
         """Foam-layer parameters of every foam region present (``FoamParameters``, SI)."""
-        from pedcert.corridors import published_parameters
-
         out: dict[str, Any] = {}
         for region in dict.fromkeys(self.regions):
             if region in FOAM_REGIONS:

@@ -104,17 +104,16 @@ def _finish(sweep: SweepResult, outputs: str) -> int:
     return 1 if sweep.failures else 0
 
 
-def _run_matrix(args: argparse.Namespace) -> int:
+def _study(args: argparse.Namespace) -> tuple[CaseOptions, dict[str, Any]]:
+    """Return a study's case options and the keywords of every study (posture, settings, execution)."""
     options = case_options(args)
     posture, settings = study_case(options)
-    result = run_matrix(
-        args.output,
-        vehicles=options.vehicles,
-        speeds_kmh=options.speeds_kmh,
-        posture=posture,
-        settings=settings,
-        execution=execution_settings(args),
-    )
+    return options, {"posture": posture, "settings": settings, "execution": execution_settings(args)}
+
+
+def _run_matrix(args: argparse.Namespace) -> int:
+    options, study = _study(args)
+    result = run_matrix(args.output, vehicles=options.vehicles, speeds_kmh=options.speeds_kmh, **study)
     print(result.table().markdown())
     return _finish(
         result.sweep, f"matrix.csv, matrix.md, hct_vs_speed.png, trajectories.png in {args.output}"
@@ -122,36 +121,25 @@ def _run_matrix(args: argparse.Namespace) -> int:
 
 
 def _run_sensitivity(args: argparse.Namespace) -> int:
-    options = case_options(args)
-    posture, settings = study_case(options)
+    options, study = _study(args)
     variations = [parse_variation(text) for text in args.vary]
     result = run_sensitivity(
-        args.output,
-        variations,
-        vehicle=options.vehicles[0],
-        speed_kmh=options.speeds_kmh[0],
-        posture=posture,
-        settings=settings,
-        execution=execution_settings(args),
+        args.output, variations, vehicle=options.vehicles[0], speed_kmh=options.speeds_kmh[0], **study
     )
     print(result.table().markdown())
-    return _finish(
-        result.sweep, f"sensitivity.csv, sensitivity.md, hct_bars.png, trajectories_*.png in {args.output}"
-    )
+    outputs = f"sensitivity.csv, sensitivity.md, hct_bars.png, trajectories_*.png in {args.output}"
+    return _finish(result.sweep, outputs)
 
 
 def _run_uncertainty(args: argparse.Namespace) -> int:
-    options = case_options(args)
-    posture, settings = study_case(options)
+    options, study = _study(args)
     result = run_uncertainty(
         args.output,
         args.n,
         vehicle=options.vehicles[0],
         speed_kmh=options.speeds_kmh[0],
-        posture=posture,
         seed=args.seed,
-        settings=settings,
-        execution=execution_settings(args),
+        **study,
     )
     print(result.distribution.line())
     return _finish(result.sweep, f"uncertainty.csv, uncertainty.json, hct_histogram.png in {args.output}")

@@ -37,7 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
+from pedcert.atomic import atomic_write
+from pedcert.impact import isomme
 from pedcert.impact.hct import HctEstimate, TimeHistoryError, check_signal, hct_from_time_histories
+from pedcert.impact.result import load_run
 from pedcert.procedure.errors import ComparisonInputError
 
 __all__ = [
@@ -146,8 +149,6 @@ def load_response(folder: str | Path, name: str | None = None) -> ModelResponse:
     The HCT is the run's own (C from the bumper force, H from the first head-vehicle contact force, the
     H from the head acceleration reported beside it), so a comparison shows what ``pedcert impact`` printed.
     """
-    from pedcert.impact.result import load_run
-
     run = load_run(folder)
     hct = None
     if run.c_time is not None:
@@ -356,8 +357,6 @@ def write_response_csv(response: ModelResponse, path: str | Path) -> Path:
 
     Metadata become ``# key: value`` lines; a y component that is NaN throughout is left out.
     """
-    from pedcert.atomic import atomic_write
-
     columns: list[tuple[str, np.ndarray]] = [("time_ms", 1e3 * response.time)]
     for sensor, p in response.trajectories.items():
         for k, axis in enumerate("xyz"):
@@ -421,8 +420,6 @@ def read_response_isomme(path: str | Path, name: str | None = None) -> ModelResp
     ComparisonInputError
         ``pyisomme`` is missing (with the install line), a unit is unknown, or the channels lack a sensor.
     """
-    from pedcert.impact import isomme
-
     path = Path(path)
     folder = path.parent if path.is_file() else path
     try:
