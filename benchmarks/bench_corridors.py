@@ -35,16 +35,15 @@ from pedcert.corridors import (
 )
 from pedcert.corridors.fit import (
     BOUNDS,
-    CORRIDOR_TOLERANCE,
     FREE_PARAMETERS,
     MIN_STRAIN_GAP,
     REGULARIZATION,
     SLACK_WEIGHT,
     _from_variables,
-    _points,
     _to_variables,
     start_sets,
 )
+from pedcert.corridors.fit_result import CORRIDOR_TOLERANCE, _points
 
 E1, E2 = FREE_PARAMETERS.index("e1"), FREE_PARAMETERS.index("e2")
 

@@ -24,7 +24,8 @@ from pedcert.corridors.curves import (
     read_curves_table,
 )
 from pedcert.corridors.errors import CorridorInputError, FitError
-from pedcert.corridors.fit import FitResult, LoadCaseFit, evaluate_fit, fit_region, load_fit
+from pedcert.corridors.fit import fit_region
+from pedcert.corridors.fit_result import FitResult, LoadCaseFit, evaluate_fit, load_fit
 from pedcert.corridors.impactor import Impactor
 from pedcert.corridors.layer_model import layer_force, layer_force_function
 from pedcert.corridors.parameters import (

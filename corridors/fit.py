@@ -16,36 +16,34 @@ points and, on unloading points, unloading from where the covering vehicles turn
 The first start is the convex pre-fit (:mod:`pedcert.corridors.prefit`); a few deterministic restarts
 (strains shifted down and up, then the template set itself) guard against local minima that leave the
 corridor: they run only while no converged solution lies inside it; the best solution is kept. The NLP
-is built once per problem size and cached; the data are its parameters.
+is built once per problem size and cached; the data are its parameters. The result types, their JSON
+and the evaluation on the corridor grid (:class:`FitResult`, :func:`evaluate_fit`) live in
+:mod:`pedcert.corridors.fit_result`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cache
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from pedcert.atomic import write_text
 from pedcert.corridors.corridor import Corridor
 from pedcert.corridors.errors import CorridorInputError, FitError
+from pedcert.corridors.fit_result import CORRIDOR_TOLERANCE, FitResult, evaluate_fit
 from pedcert.corridors.impactor import Impactor
 from pedcert.corridors.layer_model import (
     DEFAULT_IMPACTOR,
     _branch_functions,
     layer_config,
-    layer_force,
     layer_force_function,
 )
 from pedcert.corridors.parameters import (
     PARAMETER_NAMES,
-    PARAMETER_UNITS,
     REGION_LOAD_CASES,
     REGIONS,
     FoamParameters,
@@ -53,15 +51,15 @@ from pedcert.corridors.parameters import (
 )
 from pedcert.corridors.prefit import prefit
 
+# FitResult and evaluate_fit live in pedcert.corridors.fit_result; fit_region returns and uses them, and they
+# stay importable from here.
 __all__ = [
     "BOUNDS",
     "FREE_PARAMETERS",
     "FitProblem",
     "FitResult",
-    "LoadCaseFit",
     "evaluate_fit",
     "fit_region",
-    "load_fit",
     "start_sets",
 ]
 
@@ -85,9 +83,6 @@ MIN_STRAIN_GAP = 0.02
 REGULARIZATION = 1e-4
 #: Weight of the squared slacks of the soft corridor constraints.
 SLACK_WEIGHT = 1e3
-#: Largest excess over the corridor [-] (scaled by the load case's median peak force) of a solution that
-#: counts as inside it (the tolerance of :func:`evaluate_fit`'s inside fraction).
-CORRIDOR_TOLERANCE = 1e-6
 _IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
@@ -236,240 +231,6 @@ def fit_problem(n_load: int, n_unload: int) -> FitProblem:
             ["force", "jac_force_x"],
         ),
     )
-
-
-@dataclass(frozen=True)
-class LoadCaseFit:
-    """Quality of a fitted parameter set at one load case (errors on the corridor grid, both branches).
-
-    Attributes
-    ----------
-    load_case
-        The load case.
-    rms_error, max_error
-        RMS and largest absolute difference to the median [N].
-    peak_median_force
-        Largest median force of the loading branch [N].
-    inside_fraction
-        Fraction of grid points where the model lies inside the corridor [-].
-    worst_violation
-        Largest distance outside the corridor [N].
-    points
-        Number of grid points.
-    """
-
-    load_case: str
-    rms_error: float
-    max_error: float
-    peak_median_force: float
-    inside_fraction: float
-    worst_violation: float
-    points: int
-
-    @property
-    def rms_relative(self) -> float:
-        """RMS error relative to the median's peak force [-]."""
-        return self.rms_error / self.peak_median_force
-
-
-@dataclass(frozen=True)
-class FitResult:
-    """A calibrated GV parameter set and how well it fits.
-
-    Attributes
-    ----------
-    region
-        The GV region.
-    parameters
-        The fitted parameters (SI; :meth:`FoamParameters.to_lsdyna_units` for LS-DYNA).
-    load_cases
-        Per load case quality (:class:`LoadCaseFit`).
-    rms_error, max_error
-        Over all grid points: RMS and largest difference to the medians [N].
-    inside_fraction
-        Fraction of all grid points inside the corridors [-].
-    worst_violation
-        Largest distance outside a corridor [N].
-    status
-        IPOPT return status of the best start.
-    success
-        Whether IPOPT reported success for it.
-    iterations
-        IPOPT iterations summed over all starts.
-    wall_time
-        Wall time of the whole fit (pre-fit, all starts) [s].
-    objective
-        IPOPT's final objective value [-] (slacks as IPOPT left them: at an "acceptable" stop slightly above
-        the value with optimal slacks).
-    starts
-        Number of IPOPT starts.
-    """
-
-    region: str
-    parameters: FoamParameters
-    load_cases: tuple[LoadCaseFit, ...]
-    rms_error: float
-    max_error: float
-    inside_fraction: float
-    worst_violation: float
-    status: str
-    success: bool
-    iterations: int
-    wall_time: float
-    objective: float
-    starts: int
-
-    @property
-    def rms_relative(self) -> float:
-        """Largest per-load-case RMS error relative to that load case's median peak force [-]."""
-        return max(case.rms_relative for case in self.load_cases)
-
-    def table(self) -> str:
-        """Return a plain-text table of the parameters (SI and LS-DYNA units) and the fit quality."""
-        dyna = self.parameters.to_lsdyna_units()
-        dyna_units = {
-            "RO": "kg/mm^3",
-            "TH": "mm",
-            "T1": "GPa",
-            "T2": "GPa",
-            "T3": "GPa",
-            "E1": "-",
-            "E2": "-",
-            "AB": "-",
-            "OF": "mm",
-        }
-        names = {
-            "RO": "density",
-            "TH": "thickness",
-            "T1": "t1",
-            "T2": "t2",
-            "T3": "t3",
-            "E1": "e1",
-            "E2": "e2",
-            "AB": "absorption",
-            "OF": "offset",
-        }
-        lines = [
-            f"GV {self.region}: {self.status} ({self.iterations} IPOPT iterations, {self.starts} starts, "
-            f"{self.wall_time:.2f} s)",
-            f"{'':4}{'SI':>24}{'LS-DYNA (kg, mm, ms, GPa)':>30}",
-        ]
-        for abbr, name in names.items():
-            si = getattr(self.parameters, name)
-            lines.append(
-                f"{abbr:4}{si:>14.5g} {PARAMETER_UNITS[name]:<9}{dyna[abbr]:>20.5g} {dyna_units[abbr]}"
-            )
-        lines.append(
-            f"{'load case':12}{'RMS kN':>9}{'max kN':>9}{'RMS/peak':>10}{'inside':>8}{'worst kN':>10}"
-        )
-        for c in self.load_cases:
-            lines.append(
-                f"{c.load_case:12}{c.rms_error * 1e-3:>9.3f}{c.max_error * 1e-3:>9.3f}{c.rms_relative:>9.1%}"
-                f"{c.inside_fraction:>8.0%}{c.worst_violation * 1e-3:>10.3f}"
-            )
-        lines.append(
-            f"{'all':12}{self.rms_error * 1e-3:>9.3f}{self.max_error * 1e-3:>9.3f}{self.rms_relative:>9.1%}"
-            f"{self.inside_fraction:>8.0%}{self.worst_violation * 1e-3:>10.3f}"
-        )
-        return "\n".join(lines)
-
-    def to_dict(self) -> dict[str, object]:
-        """Return a JSON-able dict (SI values; the parameters also in LS-DYNA units)."""
-        return {
-            "format": "pedcert.corridors.FitResult/1",
-            "region": self.region,
-            "parameters_si": self.parameters.to_dict(),
-            "parameters_lsdyna_kg_mm_ms_GPa": self.parameters.to_lsdyna_units(),
-            "load_cases": [vars(c) | {"rms_relative": c.rms_relative} for c in self.load_cases],
-            "rms_error_N": self.rms_error,
-            "max_error_N": self.max_error,
-            "inside_fraction": self.inside_fraction,
-            "worst_violation_N": self.worst_violation,
-            "status": self.status,
-            "success": self.success,
-            "iterations": self.iterations,
-            "wall_time_s": self.wall_time,
-            "objective": self.objective,
-            "starts": self.starts,
-        }
-
-    def save_json(self, path: str | Path) -> Path:
-        """Write the result as JSON, atomically, and return the path."""
-        return write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
-
-
-def load_fit(path: str | Path) -> FitResult:
-    """Read a :class:`FitResult` written by :meth:`FitResult.save_json`."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        if data.get("format") != "pedcert.corridors.FitResult/1":
-            raise KeyError("format")
-        cases = tuple(
-            LoadCaseFit(**{k: v for k, v in case.items() if k != "rms_relative"})
-            for case in data["load_cases"]
-        )
-        return FitResult(
-            region=data["region"],
-            parameters=FoamParameters(**data["parameters_si"]),
-            load_cases=cases,
-            rms_error=data["rms_error_N"],
-            max_error=data["max_error_N"],
-            inside_fraction=data["inside_fraction"],
-            worst_violation=data["worst_violation_N"],
-            status=data["status"],
-            success=data["success"],
-            iterations=data["iterations"],
-            wall_time=data["wall_time_s"],
-            objective=data["objective"],
-            starts=data["starts"],
-        )
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise CorridorInputError(
-            "not a readable pedcert fit file",
-            value=f"{type(error).__name__}: {error}",
-            fix="write it with 'pedcert corridors fit ... -o fit.json' or FitResult.save_json()",
-            file=path,
-        ) from None
-
-
-def _points(corridor: Corridor) -> tuple[np.ndarray, ...]:
-    """Grid points of both branches: deflection, max deflection, median, lower, upper [m, N]."""
-    load, unload = corridor.loading, corridor.unloading
-    d = np.concatenate([load.deflection, unload.deflection])
-    d_max = np.concatenate([np.zeros(load.deflection.size), unload.turn])
-    return (
-        d,
-        d_max,
-        np.concatenate([load.median, unload.median]),
-        np.concatenate([load.lower, unload.lower]),
-        np.concatenate([load.upper, unload.upper]),
-    )
-
-
-def evaluate_fit(
-    params: FoamParameters, corridors: Sequence[Corridor], impactor: Impactor = DEFAULT_IMPACTOR
-) -> tuple[LoadCaseFit, ...]:
-    """Return the per load case quality of ``params`` against ``corridors`` (end stop included)."""
-    out = []
-    for corridor in corridors:
-        d, d_max, median, lower, upper = _points(corridor)
-        force = np.atleast_1d(layer_force(params, d, d_max, impactor))
-        error = force - median
-        tolerance = 1e-6 * corridor.peak_median_force
-        excess = np.maximum(force - upper, lower - force)
-        out.append(
-            LoadCaseFit(
-                load_case=corridor.load_case,
-                rms_error=float(np.sqrt(np.mean(error**2))),
-                max_error=float(np.max(np.abs(error))),
-                peak_median_force=corridor.peak_median_force,
-                inside_fraction=float(np.mean(excess <= tolerance)),
-                worst_violation=float(max(np.max(excess), 0.0)),
-                points=int(d.size),
-            )
-        )
-    return tuple(out)
 
 
 def _data_blocks(corridors: Sequence[Corridor]) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,7 @@ import numpy as np
 from pedcert.atomic import atomic_path
 from pedcert.corridors.corridor import Corridor
 from pedcert.corridors.curves import ForceDeflectionCurve
-from pedcert.corridors.fit import FitResult
+from pedcert.corridors.fit_result import FitResult
 from pedcert.corridors.layer_model import DEFAULT_IMPACTOR, layer_force
 from pedcert.corridors.parameters import region_of_load_case
 
