@@ -10,7 +10,7 @@ Messages say what was wrong, the offending value, and how to fix it.
 
 from __future__ import annotations
 
-__all__ = ["InputError", "PedcertError", "SolverError"]
+__all__ = ["InputError", "OutputError", "PedcertError", "SolverError"]
 
 
 class PedcertError(Exception):
@@ -23,3 +23,10 @@ class InputError(PedcertError, ValueError):
 
 class SolverError(PedcertError, RuntimeError):
     """A numerical procedure failed (no convergence, instability); the message says when and where."""
+
+
+class OutputError(PedcertError, OSError):
+    """An output cannot be written (a file in the way, a foreign folder, no permission, a full disk).
+
+    The message names the path, the cause and the fix; nothing half-written is left behind.
+    """
