@@ -22,19 +22,21 @@ import pinocchio as pin
 from scipy.optimize import least_squares
 
 from pedcert.posture import SCALE_GROUPS, Pedestrian, posture_table, solve_posture
+from pedcert.posture.levenberg_marquardt import CONSTRAINT_EPS
+from pedcert.posture.residuals import PostureProblem
 from pedcert.posture.result import PostureResult
-from pedcert.posture.solver import _CONSTRAINT_EPS, SolverOptions, _initial_guess, _Problem
+from pedcert.posture.solver import SolverOptions, _initial_guess
 
 
 def peer_solve(pedestrian: Pedestrian, targets, max_nfev: int) -> tuple[float, PostureResult, int]:
     """Solve with scipy least_squares (trf, 2-point finite differences); return (seconds, result, nfev)."""
     start = time.perf_counter()
     options = SolverOptions()
-    problem = _Problem(pedestrian, targets, tuple(SCALE_GROUPS), options.regularization)
+    problem = PostureProblem(pedestrian, targets, tuple(SCALE_GROUPS), options.regularization)
     q0 = _initial_guess(pedestrian, targets, pedestrian.neutral())
     nv, nc = problem.nv, problem.n_constraints
     weights = np.ones(len(problem.evaluate(q0, np.ones(len(SCALE_GROUPS)), jacobian=False)[0]))
-    weights[:nc] = 1.0 / np.sqrt(_CONSTRAINT_EPS)
+    weights[:nc] = 1.0 / np.sqrt(CONSTRAINT_EPS)
     lo_s, hi_s = options.scale_bounds
 
     def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,9 @@ Typical use::
 
 Modules: :mod:`~pedcert.posture.pedestrian` (the model), :mod:`~pedcert.posture.landmarks`,
 :mod:`~pedcert.posture.collision`, :mod:`~pedcert.posture.targets` (the posture table),
-:mod:`~pedcert.posture.conventions` (how each target is measured), :mod:`~pedcert.posture.solver` (the IK),
+:mod:`~pedcert.posture.conventions` (how each target is measured), :mod:`~pedcert.posture.solver` (the IK,
+with :mod:`~pedcert.posture.residuals`, :mod:`~pedcert.posture.levenberg_marquardt` and
+:mod:`~pedcert.posture.limits`),
 :mod:`~pedcert.posture.result`, :mod:`~pedcert.posture.plot`, :mod:`~pedcert.posture.cli`.
 
 Package data: ``data/postures.csv``, the posture table (THUMS postures 1-11, GHBMC postures 1-3).

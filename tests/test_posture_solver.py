@@ -24,14 +24,10 @@ from pedcert.posture import (
     read_targets_csv,
     solve_posture,
 )
+from pedcert.posture.levenberg_marquardt import levenberg_marquardt
+from pedcert.posture.limits import active_limits, shortfall_error
+from pedcert.posture.residuals import PostureProblem, PostureVariables
 from pedcert.posture.result import TargetResidual
-from pedcert.posture.solver import (
-    _active_limits,
-    _levenberg_marquardt,
-    _PostureVariables,
-    _Problem,
-    _shortfall_error,
-)
 
 TOL_MM, TOL_DEG = 2.0, 0.5
 
@@ -55,7 +51,7 @@ def reference(all_rows) -> PostureResult:
 def test_residual_jacobian_matches_finite_differences(pedestrian, seed):
     rng = np.random.default_rng(seed)
     targets = posture_table()[seed * 5]
-    problem = _Problem(pedestrian, targets, tuple(SCALE_GROUPS), 1.0)
+    problem = PostureProblem(pedestrian, targets, tuple(SCALE_GROUPS), 1.0)
     q = pedestrian.neutral()
     q[7:] = rng.uniform(
         0.6 * problem.lower[6:] + 0.4 * problem.upper[6:], 0.4 * problem.lower[6:] + 0.6 * problem.upper[6:]
@@ -256,7 +252,7 @@ def _box_problem(kind, start=(0.0, 0.0, 0.0)):
 @pytest.mark.parametrize("kind", ["linear", "rosenbrock"])
 def test_lm_loop_alone_finds_the_bounded_minimum(kind):
     residuals, coordinates, retract, start, lower, upper, solution = _box_problem(kind)
-    run = _levenberg_marquardt(
+    run = levenberg_marquardt(
         residuals, coordinates, retract, start, lower, upper, 1, max_iterations=200, stance_done=0.0
     )
     np.testing.assert_allclose(run.state, solution, atol=1e-6)
@@ -265,12 +261,10 @@ def test_lm_loop_alone_finds_the_bounded_minimum(kind):
     assert len(run.merits) >= 2 and all(b < a for a, b in zip(run.merits, run.merits[1:], strict=False))
     np.testing.assert_array_equal(run.residual, residuals(run.state, False)[0])
     # The default stopping rule (stance tier settled to 0.1 %) stops earlier, on the same minimum.
-    default = _levenberg_marquardt(
-        residuals, coordinates, retract, start, lower, upper, 1, max_iterations=200
-    )
+    default = levenberg_marquardt(residuals, coordinates, retract, start, lower, upper, 1, max_iterations=200)
     assert default.stop == "converged" and default.iterations <= run.iterations
     np.testing.assert_allclose(default.state, solution, atol=2e-2)
-    capped = _levenberg_marquardt(residuals, coordinates, retract, start, lower, upper, 1, max_iterations=1)
+    capped = levenberg_marquardt(residuals, coordinates, retract, start, lower, upper, 1, max_iterations=1)
     assert capped.iterations == 1 and len(capped.merits) == 2
 
 
@@ -284,7 +278,7 @@ def test_lm_loop_reaches_the_bound_from_the_classic_rosenbrock_start():
     residuals, coordinates, retract, start, lower, upper, solution = _box_problem(
         "rosenbrock", (-1.2, 1.0, 0.0)
     )
-    run = _levenberg_marquardt(
+    run = levenberg_marquardt(
         residuals, coordinates, retract, start, lower, upper, 1, max_iterations=200, stance_done=0.0
     )
     assert run.stop != "no_descent"
@@ -296,7 +290,7 @@ def test_lm_loop_rejects_a_non_finite_residual():
         return np.array([np.nan, 0.0]), (np.eye(2) if jacobian else None)
 
     with pytest.raises(PostureSolverError, match="non-finite residual at iteration 1"):
-        _levenberg_marquardt(
+        levenberg_marquardt(
             residuals, np.copy, np.add, np.zeros(2), np.full(2, -1.0), np.ones(2), 1, max_iterations=5
         )
 
@@ -306,7 +300,7 @@ def test_solve_posture_names_the_row_of_a_non_finite_residual(pedestrian, monkey
         r, jac = self.problem.evaluate(*state, jacobian=jacobian)
         return np.full_like(r, np.nan), jac
 
-    monkeypatch.setattr(_PostureVariables, "residuals", nan_residuals)
+    monkeypatch.setattr(PostureVariables, "residuals", nan_residuals)
     with pytest.raises(PostureSolverError, match=r"^THUMS posture 3: non-finite residual at iteration 1$"):
         solve_posture(posture_targets("THUMS", 3), pedestrian)
 
@@ -317,14 +311,14 @@ def test_active_limits_on_a_hand_made_case():
     upper = np.radians([150.0, 120.0, 45.0, 140.0])
     angles = np.array([5e-10, 0.3, upper[2] - 5e-10, 2e-9])  # on, inside, on, just off (2e-9 > 1e-9)
     free = {"thigh": 1.08, "neck": 1.0, "trunk": 0.92 + 5e-10, "foot": 1.08 - 2e-9}
-    limits = _active_limits(names, angles, lower, upper, free, (0.92, 1.08))
+    limits = active_limits(names, angles, lower, upper, free, (0.92, 1.08))
     assert limits == (
         "right_knee_Z at lower limit 0 deg",
         "neck_X at upper limit 45 deg",
         "scale thigh at bound 1.080",
         "scale trunk at bound 0.920",
     )
-    assert _active_limits(names, np.radians([75.0, 45.0, 0.0, 70.0]), lower, upper, {}, (0.92, 1.08)) == ()
+    assert active_limits(names, np.radians([75.0, 45.0, 0.0, 70.0]), lower, upper, {}, (0.92, 1.08)) == ()
 
 
 def test_shortfall_error_on_a_hand_made_result():
@@ -336,8 +330,8 @@ def test_shortfall_error_on_a_hand_made_result():
     knee = TargetResidual("G", "deg", 200.0, 180.0, -20.0, 0.5, "right knee angle")
     height = TargetResidual("AC_z", "mm", 940.0, 937.0, -3.0, 2.0, "AC height")
     met = TargetResidual("P", "mm", 300.0, 300.5, 0.5, 2.0, "step length")
-    assert _shortfall_error(result(met), ("neck_X at upper limit 45 deg",), {"neck": 1.0}) is None
-    error = _shortfall_error(result(met, height, knee), ("right_knee_Z at lower limit 0 deg",), {"neck": 1.0})
+    assert shortfall_error(result(met), ("neck_X at upper limit 45 deg",), {"neck": 1.0}) is None
+    error = shortfall_error(result(met, height, knee), ("right_knee_Z at lower limit 0 deg",), {"neck": 1.0})
     assert isinstance(error, TargetsNotMetError) and isinstance(error, SolverError)
     assert error.targets is targets and error.result.residuals == (met, height, knee)
     assert error.shortfalls == {"AC_z": (940.0, 937.0, -3.0), "G": (200.0, 180.0, -20.0)}
@@ -348,7 +342,7 @@ def test_shortfall_error_on_a_hand_made_result():
         "AC_z (AC height): requested 940.0 mm, best reachable 937.0 mm, off by 3.00 mm (tolerance 2 mm)"
         "; limits reached: right_knee_Z at lower limit 0 deg; fixed scale factors {'neck': 1.0}"
     )
-    bare = _shortfall_error(result(knee), (), {})
+    bare = shortfall_error(result(knee), (), {})
     assert bare is not None and str(bare).endswith("(tolerance 0.5 deg)")
 
 
