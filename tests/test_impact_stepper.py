@@ -13,25 +13,15 @@ import pinocchio as pin
 import pytest
 
 from pedcert.corridors import Impactor, layer_force
-from pedcert.impact.integrator import (
-    IntegratorSettings,
-    RawRun,
-    build_context,
-    compliant_forces,
-    detect_contacts,
-    finished,
-    initial_state,
-    integrate,
-    joint_terms,
-    kinematics_dynamics,
-    record_state,
-    record_step,
-    solve_step,
-    step,
-    stepping,
-)
+from pedcert.impact.integrator import IntegratorSettings, RawRun, integrate, step
 from pedcert.impact.placement import place_pedestrian, probe_positions, vehicle_clearance
 from pedcert.impact.simulation import default_joint_resistance
+from pedcert.impact.step_contacts import detect_contacts
+from pedcert.impact.step_context import build_context, initial_state, stepping
+from pedcert.impact.step_dynamics import kinematics_dynamics
+from pedcert.impact.step_forces import compliant_forces, joint_terms
+from pedcert.impact.step_records import finished, record_state, record_step
+from pedcert.impact.step_solve import solve_step
 from pedcert.impact.system import ImpactSystem
 from pedcert.impact.vehicle import GenericVehicle
 from pedcert.posture import Pedestrian

@@ -1,0 +1,85 @@
+"""What the time stepper is told and what it accounts for: its settings and the terms of its energy account.
+
+:class:`IntegratorSettings` are the stepper's parameters: the time step, the Coulomb friction coefficients
+(0.3 against the vehicle and the ground, procedure section 4), gravity, the contact tolerances of the
+velocity-level scheme (speculative margin, Baumgarte fraction, depenetration speed; see
+:func:`pedcert.impact.step_contacts.rigid_target`), the PGS sweep limit of :mod:`pedcert.impact.pgs` and the
+energy-balance blow-up check of :func:`pedcert.impact.step_records.record_state`. :data:`ENERGY_TERMS` names
+the columns of the energy account that :mod:`pedcert.impact.step_records` keeps every step.
+
+Both are public through :mod:`pedcert.impact.integrator` (and :mod:`pedcert.impact`); they live here, below
+the stages, so that the per-run context can use them without an import cycle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pedcert.impact.errors import ImpactInputError
+
+__all__ = ["ENERGY_TERMS", "IntegratorSettings"]
+
+
+#: Columns of the energy account [J]: kinetic, gravitational potential and joint-spring energy (stored), the
+#: cumulative work done on the system by the foam (negative: energy absorbed by the foam, its elastic part and
+#: its hysteresis), by the rigid contacts' normal impulses (inelastic impacts), by friction (vehicle and
+#: ground) and by joint damping, and the balance error ``stored(t) - stored(0) - works(t)``.
+ENERGY_TERMS: tuple[str, ...] = (
+    "kinetic",
+    "potential",
+    "joint_spring",
+    "work_foam",
+    "work_contact_normal",
+    "work_friction",
+    "work_joint_damping",
+    "balance_error",
+)
+
+
+@dataclass(frozen=True)
+class IntegratorSettings:
+    """Settings of the time stepper.
+
+    Attributes
+    ----------
+    dt : float
+        Time step [s].
+    friction : float
+        Coulomb friction pedestrian-vehicle [-].
+    ground_friction : float
+        Coulomb friction pedestrian-ground [-].
+    gravity : bool
+        Gravity on (procedure section 4).
+    baumgarte : float
+        Fraction of a penetration removed per step [-].
+    max_probe_speed : float
+        Speed bound [m/s] used for the speculative contact margin ``max_probe_speed dt + 1 mm``.
+    max_depenetration_speed : float
+        Largest normal speed [m/s] at which a penetration is pushed out.
+    pgs_sweeps : int
+        Largest number of PGS sweeps per step.
+    contacts : bool
+        Contact with ground and vehicle on (off for free-flight checks).
+    energy_blowup : float
+        Stop when the energy balance error exceeds this fraction of the initial kinetic energy [-].
+    """
+
+    dt: float = 1.0e-4
+    friction: float = 0.3
+    ground_friction: float = 0.3
+    gravity: bool = True
+    baumgarte: float = 0.2
+    max_probe_speed: float = 25.0
+    max_depenetration_speed: float = 0.5
+    pgs_sweeps: int = 60
+    contacts: bool = True
+    energy_blowup: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt) and 1e-6 <= self.dt <= 2e-3):
+            raise ImpactInputError(f"time step dt = {self.dt} s is outside 1e-6 to 2e-3 s; pass e.g. 1e-4")
+        for name in ("friction", "ground_friction"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0 <= value <= 2):
+                raise ImpactInputError(f"{name} = {value} must lie in 0 to 2")

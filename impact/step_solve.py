@@ -1,0 +1,112 @@
+"""Stage 4 of the time stepper: the implicit joint solve, the contact impulses and the update of ``(q, v)``.
+
+:func:`solve_step` solves ``(M + dt C + dt^2 K) v_free = M v + dt (tau_spring - b + tau_foam)`` by a
+Cholesky factorisation (LAPACK ``dpotrf``/``dpotrs``) of the iteration matrix ``M~``, with the implicit joint
+tangent of stage 3 (:func:`pedcert.impact.step_forces.joint_forces`). The rigid contacts (ground, compaction
+end stop at depth OF, windscreen, roof) are unilateral constraints with Coulomb friction, the foam contacts
+Coulomb friction bounded by ``mu F_n dt``; all are solved together for the impulses ``lambda`` by projected
+Gauss-Seidel on the Delassus matrix ``J M~^-1 J^T`` (:mod:`pedcert.impact.pgs`), warm-started from the
+previous step's impulses, against the normal-velocity targets of stage 2
+(:func:`pedcert.impact.step_contacts.rigid_target`). Then ``v+ = v_free + M~^-1 J^T lambda`` and
+``q+ = integrate(q, v+ dt)`` on the configuration manifold (Pinocchio). This is the velocity-level,
+semi-implicit step of the Moreau-Jean type (see :mod:`pedcert.impact.integrator`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dpotrf, dpotrs
+
+from pedcert.impact.errors import SimulationUnstableError
+from pedcert.impact.pgs import ContactProblem, solve_pgs
+from pedcert.impact.step_context import StepContext, StepState
+from pedcert.impact.step_dynamics import Dynamics
+from pedcert.impact.step_forces import CompliantForces
+
+__all__ = ["StepSolution", "solve_step"]
+
+
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(slots=True)
+class StepSolution:
+    """Stage 4 (:func:`solve_step`): the velocity and configuration after the step.
+
+    Attributes
+    ----------
+    v_free : np.ndarray
+        Velocity of the implicit solve without contact impulses.
+    v_new, q_new : np.ndarray
+        Velocity and configuration after the step.
+    impulses : np.ndarray or None
+        Contact impulses (n, t1, t2 per contact) [N s], None without contacts.
+    lam : list[float] or None
+        The same as Python floats.
+    warm : dict
+        The next step's PGS warm start.
+    """
+
+    v_free: np.ndarray
+    v_new: np.ndarray
+    q_new: np.ndarray
+    impulses: np.ndarray | None
+    lam: list[float] | None
+    warm: dict[tuple[int, int], list[float]]
+
+
+def solve_step(
+    context: StepContext, state: StepState, dynamics: Dynamics, forces: CompliantForces
+) -> StepSolution:
+    """Implicit joint solve, contact impulses by PGS, velocity update and ``q`` integration.
+
+    ``(M + diag) v_free = M v + dt (force + tau_foam)``; with contacts, impulses ``lambda`` from the PGS
+    on ``J M~^-1 J^T`` (warm-started from ``state.warm``) and ``v+ = v_free + M~^-1 J^T lambda``.
+
+    Raises
+    ------
+    SimulationUnstableError
+        When ``M + diag`` is not positive definite.
+    """
+    dt, nv, mass = context.dt, context.nv, dynamics.mass
+    m_tilde = mass.copy()
+    m_tilde.flat[:: nv + 1] += forces.diag
+    factor, info_chol = dpotrf(m_tilde, lower=0, clean=0)
+    if info_chol != 0:
+        t = state.k * dt
+        raise SimulationUnstableError(
+            f"simulation went unstable at t = {t * 1e3:.2f} ms: the iteration matrix is not positive "
+            f"definite (LAPACK dpotrf info {info_chol}); try a smaller dt",
+            time=t,
+            where="iteration matrix",
+        )
+    rhs = mass @ state.v + dt * (forces.force + forces.tau_foam)
+    v_free = dpotrs(factor, rhs, lower=0)[0]
+    impulses = lam = None
+    contacts = forces.contacts
+    if contacts is not None:
+        jac = forces.jac
+        minv_jt = dpotrs(factor, jac.T, lower=0)[0]
+        problem = ContactProblem(
+            delassus=jac @ minv_jt,
+            free_velocity=jac @ v_free,
+            target=contacts.target,
+            mu=contacts.mu,
+            rigid=contacts.rigid,
+            bound=contacts.bound,
+        )
+        keys = list(zip(contacts.probe, contacts.kind, strict=True))
+        warm = state.warm
+        start = [x for key in keys for x in warm.get(key, _ZERO3)]
+        impulses, _ = solve_pgs(problem, start, max_sweeps=context.settings.pgs_sweeps)
+        v_new = v_free + minv_jt @ impulses
+        lam = impulses.tolist()
+        warm = {key: lam[3 * c : 3 * c + 3] for c, key in enumerate(keys)}
+    else:
+        v_new = v_free
+        warm = {}
+    q_new = pin.integrate(context.model, state.q, v_new * dt)
+    return StepSolution(v_free, v_new, q_new, impulses, lam, warm)
