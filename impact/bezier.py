@@ -51,6 +51,33 @@ class ProfileDistance:
     arclength: np.ndarray
 
 
+def _first_crossing(poly: np.ndarray) -> tuple[int, int] | None:
+    """Return the first pair (i, j), j > i + 1, of chords of the polyline ``poly`` (m, 2) that intersect.
+
+    Segment-segment intersection by the signs of the four orientation determinants (proper crossings and
+    touching), for every pair of non-adjacent chords at once.
+    """
+    p, d = poly[:-1], np.diff(poly, axis=0)
+    n = len(d)
+    if n < 3:
+        return None
+
+    def cross(ax: np.ndarray, az: np.ndarray, bx: np.ndarray, bz: np.ndarray) -> np.ndarray:
+        return ax * bz - az * bx
+
+    rx, rz = p[None, :, 0] - p[:, None, 0], p[None, :, 1] - p[:, None, 1]  # p_j - p_i, shape (n, n)
+    denominator = cross(d[:, None, 0], d[:, None, 1], d[None, :, 0], d[None, :, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = cross(rx, rz, d[None, :, 0], d[None, :, 1]) / denominator  # along chord i
+        u = cross(rx, rz, d[:, None, 0], d[:, None, 1]) / denominator  # along chord j
+    hit = (denominator != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    hit &= np.triu(np.ones((n, n), dtype=bool), k=2)  # non-adjacent pairs, each once
+    if not hit.any():
+        return None
+    i, j = np.argwhere(hit)[0]
+    return int(i), int(j)
+
+
 @dataclass(frozen=True)
 class BezierProfile:
     """A G1 cubic Bezier chain through knots with given tangent directions.
@@ -128,6 +155,14 @@ class BezierProfile:
         vertex_normal[-1] = edge_normal[-1]
         vertex_normal[1:-1] = edge_normal[:-1] + edge_normal[1:]
         vertex_normal /= np.linalg.norm(vertex_normal, axis=1)[:, None]
+        crossing = _first_crossing(poly)
+        if crossing is not None:
+            a, b = (int(seg[min(c, len(seg) - 1)]) for c in crossing)
+            raise ImpactInputError(
+                f"the profile crosses itself: segment {a} (knots {a}-{a + 1}) intersects segment {b} "
+                f"(knots {b}-{b + 1}); check the order of the knots (they run from the lowest knot over the "
+                "front to the roof) and their tangents"
+            )
         object.__setattr__(self, "knots", read_only(knots))
         object.__setattr__(self, "tangents", read_only(tangents))
         object.__setattr__(self, "control_points", read_only(ctrl))

@@ -21,6 +21,7 @@ import importlib.util
 import warnings
 from pathlib import Path
 
+from pedcert.atomic import check_output_folder
 from pedcert.corridors import load_fit
 from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.isomme import INSTALL_LINE, write_isomme
@@ -92,27 +93,34 @@ def result_lines(result: ImpactResult) -> list[str]:
 def write_run_outputs(
     result: ImpactResult, out: Path, plot: bool, animate: bool, isomme: bool | None
 ) -> list[str]:
-    """Write a run folder with its optional plots, animation and ISO-MME set; return notes for the user.
+    """Write a run folder, whole, with its optional plots, animation and ISO-MME set; return notes.
 
-    ``isomme=None`` writes ISO-MME when ``pyisomme`` is installed and notes it otherwise; True insists.
+    Everything goes into the folder before its manifest is written, and the folder replaces ``out`` as a
+    whole (:meth:`ImpactResult.save`). ``isomme=None`` writes ISO-MME when ``pyisomme`` is installed and
+    notes it otherwise; True insists.
     """
-    result.save(out)
     notes = []
-    if plot:
-        plot_trajectories(result, out / "trajectories.png")
-        plot_contact_forces(result, out / "contact_forces.png")
-    if animate:
-        animate_run(result, out / "animation.gif")
     available = importlib.util.find_spec("pyisomme") is not None
-    if isomme or (isomme is None and available):
-        write_isomme(result, out / "isomme")
-    elif isomme is None:
+    with_isomme = bool(isomme or (isomme is None and available))
+    if isomme is None and not available:
         notes.append(f"ISO-MME not written (pyisomme missing; install: {INSTALL_LINE})")
+
+    def extras(stage: Path) -> None:
+        if plot:
+            plot_trajectories(result, stage / "trajectories.png")
+            plot_contact_forces(result, stage / "contact_forces.png")
+        if animate:
+            animate_run(result, stage / "animation.gif")
+        if with_isomme:
+            write_isomme(result, stage / "isomme")
+
+    result.save(out, extra=extras)
     return notes
 
 
 def _handler(args: argparse.Namespace) -> int:
     options = case_options(args)
+    out = check_output_folder(args.output)  # before the run: a run takes a second or more
     vehicle = _vehicle(options, args.foam_fit)
     posture = _posture(options)
     stop = options.stop_after_head_impact_ms
@@ -129,7 +137,6 @@ def _handler(args: argparse.Namespace) -> int:
             stop_after_head_impact=None if stop is None else stop * 1e-3,
             posture_label=options.posture_label,
         )
-    out = Path(args.output)
     notes = write_run_outputs(result, out, args.plot, args.animate, args.isomme)
     for line in [*result_lines(result), *result.warnings, *notes]:
         print(line)
@@ -142,7 +149,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "impact",
         help="strike the positioned pedestrian with a generic vehicle: HCT, trajectories, contact forces",
-        description=__doc__.split("::")[0].strip() if __doc__ else None,
+        description=(
+            "Strike the positioned pedestrian with a generic vehicle (procedure sections 4 and 5): print HCT "
+            "= H - C, head WAD and head impact speed, and write the run folder (summary.json, "
+            "trajectories.csv, contact_forces.csv, energy.csv, run.npz, manifest.json; trajectories.png and "
+            "contact_forces.png with --plot, animation.gif with --animate, the ISO-MME set isomme/ when "
+            "pyisomme is installed). Lengths mm, times ms, speeds km/h. A rerun into the same -o replaces "
+            "the folder as a whole."
+        ),
     )
     add_case_options(parser)
     parser.add_argument(

@@ -14,6 +14,14 @@ Run folder schema (every file written atomically; units in the column names):
 - ``vehicle_outline.csv``: ``x_mm``, ``z_mm`` of the midsection at t = 0 in the global frame.
 - ``run.npz``: every array at full precision (SI), read back by :func:`load_run`.
 - ``isomme/`` (when written): the ISO-MME data set (:mod:`pedcert.impact.isomme`).
+- ``manifest.json``, written last: size and SHA-256 of every file above (plots and animation included when
+  the command line writes them). :func:`read_summary` checks the sizes, :func:`load_run` the hashes; a folder
+  without it (a full disk or a killed run stopped before it) or not matching it is refused with the command
+  that rewrites it.
+
+A run folder is written as a whole (:func:`pedcert.atomic.atomic_folder`): into a hidden staging folder that
+then replaces the destination, so a rerun into the same folder leaves no file of the earlier run, and only an
+empty folder or a pedcert output folder is ever replaced.
 
 Forces of rigid contacts (compaction end stop, windscreen, roof, ground) are their impulses over the time
 step: an impact on them is a one-step spike whose height scales with 1/dt (its impulse does not). The same
@@ -29,7 +37,7 @@ import json
 import os
 import zipfile
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -37,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from pedcert.arrays import read_only
-from pedcert.atomic import atomic_path, write_text
+from pedcert.atomic import atomic_folder, atomic_path, check_manifest, write_manifest, write_text
 from pedcert.impact.errors import ImpactInputError
 
 __all__ = ["RUN_SCHEMA", "ImpactResult", "RunFolderError", "load_run", "read_summary"]
@@ -268,10 +276,27 @@ class ImpactResult:
         }
 
     # ------------------------------------------------------------------ files
-    def save(self, folder: str | os.PathLike[str]) -> Path:
-        """Write the run folder (schema in the module docstring) and return its path."""
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
+    def save(self, folder: str | os.PathLike[str], extra: Callable[[Path], None] | None = None) -> Path:
+        """Write the run folder as a whole (schema in the module docstring) and return its path.
+
+        ``extra(stage)`` may add files (plots, ISO-MME) to the staging folder before the manifest is
+        written, so that they belong to the folder like the data.
+
+        Raises
+        ------
+        pedcert.errors.OutputError
+            ``folder`` is a file, a folder of other files (no pedcert manifest), not writable, or the disk
+            fills up; the destination is then left as it was.
+        """
+        with atomic_folder(folder) as stage:
+            self._write_files(stage)
+            if extra is not None:
+                extra(stage)
+            write_manifest(stage)
+        return Path(folder)
+
+    def _write_files(self, folder: Path) -> None:
+        """Write the data files of the run folder into ``folder`` (no manifest)."""
         meta = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _ARRAYS}
         meta["head_impact_point"] = None if self.head_impact_point is None else list(self.head_impact_point)
         for key in ("sensors", "regions", "energy_terms", "warnings"):
@@ -303,7 +328,6 @@ class ImpactResult:
             folder / "vehicle_outline.csv",
             {"x_mm": self.outline[:, 0] * 1e3, "z_mm": self.outline[:, 1] * 1e3},
         )
-        return folder
 
 
 def _write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> None:
@@ -383,10 +407,11 @@ def _folder_error(folder: Path, summary: Any, what: str) -> RunFolderError:
     )
 
 
-def read_summary(folder: str | os.PathLike[str]) -> dict[str, Any]:
+def read_summary(folder: str | os.PathLike[str], *, check_sizes: bool = True) -> dict[str, Any]:
     """Return the ``summary.json`` of a run folder (edge units, :meth:`ImpactResult.summary` plus fields).
 
-    For readers that need only the figures (tables of a sweep): cheaper than :func:`load_run`.
+    For readers that need only the figures (tables of a sweep): cheaper than :func:`load_run`. With
+    ``check_sizes`` the files the manifest lists must be there at their sizes (not their hashes).
 
     Raises
     ------
@@ -419,6 +444,9 @@ def read_summary(folder: str | os.PathLike[str]) -> dict[str, Any]:
             summary,
             f"summary.json has schema {summary.get('schema')!r} (an older or another pedcert)",
         )
+    damage = check_manifest(folder, hashes=False) if check_sizes else None
+    if damage is not None:
+        raise _folder_error(folder, summary, damage)
     return summary
 
 
@@ -435,7 +463,7 @@ def load_run(folder: str | os.PathLike[str]) -> ImpactResult:
     """
     folder = Path(folder)
     arrays_path = folder / "run.npz"
-    summary = read_summary(folder)
+    summary = read_summary(folder, check_sizes=False)  # the manifest is checked last, in full
 
     def fail(what: str) -> RunFolderError:
         return _folder_error(folder, summary, what)
@@ -486,6 +514,9 @@ def load_run(folder: str | os.PathLike[str]) -> ImpactResult:
             raise fail(
                 f"run.npz array {name} has shape {array.shape} and dtype {array.dtype}, expected {wanted}"
             )
+    damage = check_manifest(folder, hashes=True)
+    if damage is not None:
+        raise fail(damage)
     if meta.get("head_impact_point") is not None:
         meta["head_impact_point"] = tuple(meta["head_impact_point"])
     return ImpactResult(**meta, **data)

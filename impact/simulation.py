@@ -41,6 +41,10 @@ __all__ = [
     "simulate",
 ]
 
+#: Largest impact speed of the API [m/s] (144 km/h; the command line stops at 120 km/h).
+MAX_SPEED = 40.0
+#: Speeds above this [m/s] (108 km/h) warn that ``simulate`` takes m/s: 40 passed for 40 km/h is 144 km/h.
+SPEED_WARNING = 30.0
 #: Default integrator time step [s].
 DEFAULT_DT = 2.0e-4
 #: Output sampling interval [s] (procedure section 4: every 0.1 ms).
@@ -163,8 +167,18 @@ def simulate(
             f"got {type(posture).__name__}"
         )
     speed = float(speed)
-    if not (math.isfinite(speed) and 0 < speed <= 40):
-        raise ImpactInputError(f"speed = {speed} m/s must lie in (0, 40] m/s (pass m/s: 40 km/h = 11.11 m/s)")
+    if not (math.isfinite(speed) and 0 < speed <= MAX_SPEED):
+        raise ImpactInputError(
+            f"speed = {speed:g} m/s is outside 0-{MAX_SPEED:g} m/s ({MAX_SPEED * 3.6:g} km/h): simulate "
+            "takes m/s, e.g. 40 / 3.6 for 40 km/h"
+        )
+    if speed > SPEED_WARNING:
+        warnings.warn(
+            f"speed = {speed:g} m/s ({speed * 3.6:.0f} km/h) is above {SPEED_WARNING:g} m/s: simulate "
+            f"takes m/s; if you meant {speed:g} km/h, pass {speed:g} / 3.6",
+            UserWarning,
+            stacklevel=2,
+        )
     if not (math.isfinite(t_end) and 0 < t_end <= 1.0):
         raise ImpactInputError(f"t_end = {t_end} s must lie in (0, 1] s")
     step = DEFAULT_DT if dt is None else float(dt)

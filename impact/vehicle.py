@@ -94,6 +94,14 @@ class GenericVehicle:
                     f"vehicle {self.category}: region {region!r} of segment {i} is unknown; "
                     f"use one of {', '.join(known)}"
                 )
+        order = {name: rank for rank, name in enumerate(FOAM_REGIONS + RIGID_REGIONS)}
+        for i in range(1, len(self.regions)):
+            if order[self.regions[i]] < order[self.regions[i - 1]]:
+                raise ImpactInputError(
+                    f"vehicle {self.category}: region {self.regions[i]!r} of segment {i} follows "
+                    f"{self.regions[i - 1]!r}: along the walk from the ground to the roof the regions run "
+                    f"{' -> '.join(order)} (each may span several segments, any may be absent)"
+                )
         if not (math.isfinite(self.test_mass) and self.test_mass > 0):
             raise ImpactInputError(f"vehicle {self.category}: test mass must be > 0 kg, got {self.test_mass}")
         if not (math.isfinite(self.half_width) and self.half_width > 0):
@@ -123,6 +131,17 @@ class GenericVehicle:
             document = tomllib.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise ImpactInputError(f"vehicle file {path} does not exist") from None
+        except IsADirectoryError:
+            raise ImpactInputError(
+                f"vehicle file {path} is a folder: give a TOML file of GV profiles"
+            ) from None
+        except UnicodeDecodeError:
+            raise ImpactInputError(
+                f"vehicle file {path} is not UTF-8 text (a binary file?): give a TOML file of the "
+                "gv_profiles.toml schema"
+            ) from None
+        except OSError as error:
+            raise ImpactInputError(f"vehicle file {path} cannot be read ({error.strerror})") from None
         except tomllib.TOMLDecodeError as error:
             raise ImpactInputError(f"vehicle file {path} is not valid TOML: {error}") from None
         categories = [k for k, v in document.items() if isinstance(v, dict)]
@@ -187,7 +206,15 @@ class GenericVehicle:
                 raise ImpactInputError(
                     f"{region!r} is not a foam region; use one of {', '.join(FOAM_REGIONS)}"
                 )
-            foam[region] = getattr(value, "parameters", value)
+            given = getattr(value, "parameters", value)
+            fitted_for = getattr(given, "region", region)
+            if fitted_for != region:
+                raise ImpactInputError(
+                    f"the foam given for the {region} is the {fitted_for}'s (its parameters were fitted to "
+                    f"the {fitted_for} corridors): give a fit of the {region}, e.g. 'pedcert corridors fit "
+                    f"--region {region}'"
+                )
+            foam[region] = given
         return replace(self, foam=foam)
 
     def foam_parameters(self) -> dict[str, Any]:

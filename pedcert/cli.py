@@ -8,12 +8,14 @@ arguments returning the exit code) with ``set_defaults`` (``pedcert demo`` is th
 - a :class:`~pedcert.errors.PedcertError` (bad input, failed solve) prints ``pedcert: error: <message>`` and
   exits with code 2; ``--debug`` shows the traceback instead;
 - a usage error (unknown option, missing argument) prints one line and exits with code 2;
+- an OS error of a write (a full disk, no permission) prints one line naming the path and exits with 2;
 - Ctrl-C exits with code 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import importlib.util
 import sys
@@ -21,6 +23,7 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from pedcert import __version__
+from pedcert.atomic import output_error
 from pedcert.errors import PedcertError
 
 __all__ = ["SUBSYSTEM_CLIS", "build_parser", "main"]
@@ -32,6 +35,10 @@ SUBSYSTEM_CLIS: tuple[str, ...] = (
     "pedcert.impact.cli",
     "pedcert.procedure.cli",
 )
+
+
+#: Errors of the file system that mean an output could not be written: one line, not a traceback.
+_OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS})
 
 
 class _Parser(argparse.ArgumentParser):
@@ -69,6 +76,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             raise
         message = " ".join(str(error).split())
+        print(f"pedcert: error: {message}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        if args.debug or error.errno not in _OUTPUT_ERRNOS:
+            raise
+        # A write that failed below pedcert's own checks (a full disk, permissions changed during the run).
+        message = " ".join(str(output_error(error.filename or "the output", error)).split())
         print(f"pedcert: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -27,8 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pedcert.atomic import check_manifest
 from pedcert.errors import PedcertError
-from pedcert.impact import CATEGORIES, GenericVehicle, simulate
+from pedcert.impact import CATEGORIES, DEFAULT_DT, GenericVehicle, simulate
 from pedcert.impact.result import RunFolderError, read_summary
 from pedcert.posture import TARGET_COLUMNS, load_posture, posture_targets, solve_posture
 from pedcert.procedure.errors import ProcedureInputError
@@ -204,7 +205,8 @@ class CaseSettings:
     t_end_ms : float
         Simulated time [ms] (250).
     dt_ms : float | None
-        Integrator time step [ms]; None for the integrator's default.
+        Integrator time step [ms]; None for the integrator's default (an explicit 0.2 ms, the default, is
+        stored as None: the same setting, so a resumed study does not take it for a change).
     options : Mapping[str, Any]
         Further keyword arguments of :func:`pedcert.impact.simulate`, JSON-able, passed as they are
         (``stop_after_head_impact`` [s], ``gravity``).
@@ -229,6 +231,8 @@ class CaseSettings:
             raise ProcedureInputError(
                 f"dt {self.dt_ms} ms is outside 0.001-2 ms (the integrator's range), e.g. 0.1"
             )
+        if self.dt_ms is not None and float(self.dt_ms) == 1e3 * DEFAULT_DT:
+            object.__setattr__(self, "dt_ms", None)  # the default, named or not, is one setting
         if self.vehicle_file is not None:
             path = Path(self.vehicle_file)
             if not path.is_file():
@@ -365,12 +369,16 @@ def save_impact_result(result: Any, folder: Path) -> None:
 
 
 def check_run_folder(folder: Path) -> str | None:
-    """Sweep ``check`` callback: None when a finished case's run folder reads back, else what is wrong.
+    """Sweep ``check`` callback: None when a finished case's run folder is whole, else what is wrong.
 
-    Cheap (the summary is parsed, the arrays' archive only recognised): it runs on every case of a rerun.
+    Cheap, since it runs on every case of a rerun: the manifest's files must be there at their sizes (not
+    hashed), the summary must parse and the arrays' archive be recognised.
     """
+    damage = check_manifest(folder, hashes=False)
+    if damage is not None:
+        return f"its {damage}"
     try:
-        read_summary(folder)
+        read_summary(folder, check_sizes=False)
     except RunFolderError:
         return "its summary.json is missing, not valid JSON or of another schema"
     if not zipfile.is_zipfile(folder / "run.npz"):

@@ -24,11 +24,12 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from pedcert.atomic import check_output_file
 from pedcert.impact.options import CaseOptions, add_case_options, case_options
 from pedcert.procedure.cases import CaseSettings, PostureSpec
 from pedcert.procedure.comparison import comparison_table
-from pedcert.procedure.demo import DEMO_PLAN, run_demo
-from pedcert.procedure.errors import DamagedCaseWarning
+from pedcert.procedure.demo import DEMO_PLAN, DemoContext, run_demo
+from pedcert.procedure.errors import ComparisonWarning, DamagedCaseWarning
 from pedcert.procedure.matrix import run_matrix
 from pedcert.procedure.sensitivity import parse_variation, run_sensitivity
 from pedcert.procedure.sources import compare_sources
@@ -75,13 +76,17 @@ def study_case(options: CaseOptions) -> tuple[PostureSpec, CaseSettings]:
 
 @contextlib.contextmanager
 def _one_line_warnings() -> Iterator[None]:
-    """Show the sweep's warnings (a damaged case folder computed again) as one line each on stderr."""
+    """Show the studies' warnings (a damaged case recomputed, a comparison's caveat) as one line each."""
 
-    def show(message: Any, category: Any, *_: Any, **__: Any) -> None:
+    def show(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+        if not issubclass(category, (DamagedCaseWarning, ComparisonWarning)):
+            previous(message, category, *args, **kwargs)
+            return
         print(f"pedcert: warning: {' '.join(str(message).split())}", file=sys.stderr)
 
     with warnings.catch_warnings():
         warnings.simplefilter("always", DamagedCaseWarning)
+        warnings.simplefilter("always", ComparisonWarning)
         previous, warnings.showwarning = warnings.showwarning, show
         try:
             yield
@@ -158,10 +163,14 @@ def _run_compare(args: argparse.Namespace) -> int:
 
 def _run_demo(args: argparse.Namespace) -> int:
     out_dir = Path(args.output)
+    check_output_file(out_dir / "report.html")  # -o must be a folder one may write, before any step runs
+    context = DemoContext(out_dir)
     ran = 0
-    for step, summary, seconds in run_demo(out_dir):
+    for step, summary, seconds in run_demo(out_dir, context=context):
         print(f"[{step.name}] {summary} ({seconds:.1f} s)")
         ran += 1
+    for note in context.skipped:
+        print(f"demo: skipped: {note}")
     print(f"demo: {ran} steps ran, outputs in {out_dir.resolve()}")
     return 0
 
@@ -209,7 +218,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "uncertainty",
         help="HCT distribution over postures sampled within the procedure's tolerances",
         description="Sample postures about the row (heel-to-heel 300-320 mm with the thigh angles following, "
-        "knee and arm angles +/- 2 deg), solve and simulate each, report HCT mean, SD and 5-95 %% range with "
+        "knee and arm angles +/- 2 deg), solve and simulate each, report HCT mean, SD and 5-95 % range with "
         "a histogram. Resumable.",
     )
     uncertainty.add_argument("--n", type=int, default=200, help="number of sampled postures (default 200)")
@@ -237,4 +246,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="shift B in time so that its first bumper contact falls on A's (FE clocks that start earlier)",
     )
-    compare.set_defaults(handler=_run_compare)
+    compare.set_defaults(handler=_with_warnings(_run_compare))

@@ -113,10 +113,21 @@ class ModelComparison:
         """Human-readable lines for the terminal."""
         s = self.summary()
         out = [f"{self.other} against {self.reference}:"]
-        out.append(
-            f"  HCT {s['hct_reference_ms']} ms (reference), {s['hct_other_ms']} ms; difference "
-            f"{s['hct_difference_ms']} ms"
-        )
+        missing = [
+            name
+            for name, value in ((self.reference, s["hct_reference_ms"]), (self.other, s["hct_other_ms"]))
+            if value is None
+        ]
+        if missing:
+            out.append(
+                f"  HCT not available for {' and '.join(missing)} (no bumper force, or no head contact "
+                "force or head acceleration, in its time histories): trajectories compared only"
+            )
+        else:
+            out.append(
+                f"  HCT {s['hct_reference_ms']} ms (reference), {s['hct_other_ms']} ms; difference "
+                f"{s['hct_difference_ms']} ms"
+            )
         if s["head_position_at_impact"] is not None:
             head = s["head_position_at_impact"]
             flag = "within" if head["within_sae_j2868_15_percent"] else "OUTSIDE"

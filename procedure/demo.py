@@ -14,6 +14,7 @@ records its figures, and returns a one-line summary.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import time
 import warnings
@@ -104,6 +105,9 @@ class DemoContext:
         Report step: the load-case matrix.
     figures : dict[str, list[tuple[pathlib.Path, str]]]
         Per step, the PNGs it wrote with their captions, for the report.
+    skipped : list[str]
+        What a step left out because an optional dependency is missing, with the extra that enables it
+        (printed as one line and stated in the report).
     """
 
     out_dir: Path
@@ -114,6 +118,7 @@ class DemoContext:
     impact_run: ImpactResult | None = None
     matrix: MatrixResult | None = None
     figures: dict[str, list[tuple[Path, str]]] = field(default_factory=dict)
+    skipped: list[str] = field(default_factory=list)
 
     def add_figure(self, step: str, path: Path, caption: str) -> None:
         """Record a PNG a step wrote, with the caption the report shows under it."""
@@ -127,6 +132,14 @@ class DemoStep:
     name: str
     description: str
     run: Callable[[DemoContext], str]
+
+
+def has_module(name: str) -> bool:
+    """Tell whether an optional dependency is installed (``ansys.dyna.core``, ``pyisomme``)."""
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:  # a parent package is missing
+        return False
 
 
 def corridors_step(context: DemoContext) -> str:
@@ -152,7 +165,15 @@ def corridors_step(context: DemoContext) -> str:
         region: fits[region].parameters if region in fits else published_parameters(region)
         for region in REGIONS
     }
-    write_deck([parameters[r] for r in REGIONS], out / "gv_foam.k")
+    if has_module("ansys.dyna.core"):
+        write_deck([parameters[r] for r in REGIONS], out / "gv_foam.k")
+        deck = "gv_foam.k"
+    else:
+        deck = "no gv_foam.k"
+        context.skipped.append(
+            "corridors: the LS-DYNA deck gv_foam.k was not written: it needs ansys-dyna-core "
+            "(pip install 'pedcert[dyna]')"
+        )
     context.foam_fits = fits
     context.foam_parameters = parameters
     worst = max(f.rms_relative for f in fits.values())
@@ -161,7 +182,7 @@ def corridors_step(context: DemoContext) -> str:
     return (
         f"{len(corridors)} corridors of the synthetic demo fleet, {len(fits)} regions fitted in "
         f"{seconds:.1f} s (worst RMS {worst:.1%} of peak, worst inside fraction {inside:.0%}); "
-        "gv_foam.k, corridors_fit.png"
+        f"{deck}, corridors_fit.png"
     )
 
 
@@ -192,6 +213,7 @@ def impact_step(context: DemoContext) -> str:
         result = simulate(GenericVehicle.load("FC"), posture, 40 / 3.6, posture_label="THUMS:3")
     out = context.out_dir / "impact_FC_40kmh"
     notes = write_run_outputs(result, out, plot=True, animate=False, isomme=None)
+    context.skipped += [f"impact: {note}" for note in notes]
     context.add_figure(
         "impact", out / "trajectories.png", "FC 40 km/h: sensor trajectories in the stationary-vehicle view"
     )
@@ -288,7 +310,12 @@ def report_step(context: DemoContext) -> str:
         f"{spec.label} posture by inverse kinematics, and the load-case matrix of {len(matrix.rows)} cases "
         f"({len(ok)} with head impact) run on {executor} in {seconds:.1f} s. Units: mm, ms, km/h."
     )
-    sections = [Section("Summary", [Text(intro)])]
+    summary_blocks: list[Block] = [Text(intro)]
+    if context.skipped:
+        summary_blocks.append(
+            Text("Left out of this run: " + "; ".join(context.skipped) + ".", css_class="warn")
+        )
+    sections = [Section("Summary", summary_blocks)]
     corridor_blocks: list[Block] = [_foam_table(context.foam_fits)] if context.foam_fits else []
     corridor_blocks += _images(context, "corridors")
     if not corridor_blocks:
@@ -337,15 +364,18 @@ def run_demo(
     out_dir: str | os.PathLike[str],
     settings: DemoSettings | None = None,
     steps: Sequence[DemoStep] | None = None,
+    context: DemoContext | None = None,
 ) -> Iterator[tuple[DemoStep, str, float]]:
     """Run the demo steps in order into ``out_dir``; yield (step, summary, wall time [s]) as each finishes.
 
-    ``steps`` defaults to :data:`DEMO_PLAN`. The context the steps share is created here; a step's error
-    stops the demo (the command line prints it as one line).
+    ``steps`` defaults to :data:`DEMO_PLAN`. The steps share ``context`` (a new one by default; pass your
+    own to read what the steps produced, e.g. ``context.skipped``); a step's error stops the demo (the
+    command line prints it as one line).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    context = DemoContext(out, settings or DemoSettings())
+    if context is None:
+        context = DemoContext(out, settings or DemoSettings())
     for step in DEMO_PLAN if steps is None else steps:
         start = time.perf_counter()
         summary = step.run(context)

@@ -11,6 +11,7 @@ from pedcert.errors import InputError, SolverError
 
 __all__ = [
     "ComparisonInputError",
+    "ComparisonWarning",
     "DamagedCaseWarning",
     "ProcedureInputError",
     "ReportInputError",
@@ -42,6 +43,10 @@ class ReportInputError(ProcedureInputError):
 
 class SweepError(SolverError):
     """Cases of a sweep failed and the caller asked for that to be an error."""
+
+
+class ComparisonWarning(UserWarning):
+    """A comparison went ahead with a caveat: unmatched cases left out, or two different cases compared."""
 
 
 class DamagedCaseWarning(UserWarning):

@@ -251,13 +251,15 @@ def plot_overlays(
             ax_acc.axvline(1e3 * response.hct.h_time, ls=style, color="0.4", lw=0.8)
     ax_traj.set(xlabel="x, stationary-vehicle view [mm]", ylabel="z [mm]", title="sensor trajectories")
     ax_traj.set_aspect("equal", adjustable="datalim")
-    ax_traj.legend(fontsize=7, ncols=2)
     ax_force.set(xlabel="time [ms]", ylabel="contact force [kN]", title="contact forces")
-    ax_force.legend(fontsize=7)
     ax_acc.set(
         xlabel="time [ms]", ylabel="resultant head acceleration [g]", title="head acceleration (H marked)"
     )
-    ax_acc.legend(fontsize=7)
+    for ax, options in ((ax_traj, {"ncols": 2}), (ax_force, {}), (ax_acc, {})):
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, **options)
+        else:
+            ax.text(0.5, 0.5, "not in either model's data", transform=ax.transAxes, ha="center", color="0.4")
     fig.suptitle(f"{other.name} (dashed) against {reference.name} (solid)")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")

@@ -9,11 +9,13 @@ the overlays.
 from __future__ import annotations
 
 import json
+import re
+import warnings
 from pathlib import Path
 
-from pedcert.atomic import write_text
+from pedcert.atomic import check_output_file, write_text
 from pedcert.procedure.comparison import ModelComparison, compare_responses, comparison_table
-from pedcert.procedure.errors import ComparisonInputError
+from pedcert.procedure.errors import ComparisonInputError, ComparisonWarning
 from pedcert.procedure.plots import plot_overlays
 from pedcert.procedure.timehistory import (
     ModelResponse,
@@ -25,6 +27,9 @@ from pedcert.procedure.timehistory import (
 )
 
 __all__ = ["compare_sources", "open_source"]
+
+#: A case key: ``<vehicle>_<speed>kmh``, optionally with a suffix (``FC_40kmh``, ``FC_40kmh_baseline``).
+_CASE_KEY = re.compile(r"^([A-Za-z0-9-]+)_(\d+(?:\.\d+)?)kmh(?:_.*)?$")
 
 #: Files that make a folder a pedcert run folder (written by ImpactResult.save); one is enough to say so.
 _RUN_FILES = ("summary.json", "run.npz")
@@ -40,6 +45,11 @@ def open_source(path: str | Path) -> dict[str, ModelResponse]:
     - an ISO-MME data set (``.mme``): needs ``pyisomme``.
     """
     path = Path(path)
+    if not path.exists():
+        raise ComparisonInputError(
+            f"{path} does not exist: give a pedcert run or matrix folder, an FE result CSV (or a folder of "
+            "them) or an ISO-MME data set"
+        )
     if path.is_file() and path.suffix.lower() == ".csv":
         return {path.stem: read_response_csv(path)}
     if path.suffix.lower() == ".mme" or (path.is_dir() and any(path.glob("*.mme"))):
@@ -77,14 +87,20 @@ def compare_sources(
     Writes ``comparison.json`` (every figure, edge units), ``comparison.md`` (the table) and, with ``plots``,
     ``overlay_<key>.png``. ``align_on_contact`` shifts each B in time onto A's first bumper contact.
     """
+    out = Path(out_dir)
+    check_output_file(out / "comparison.json")  # before reading and rating: -o must be a folder one may write
     a, b = open_source(reference), open_source(other)
     if len(a) == 1 and len(b) == 1:
-        pairs = {
-            next(iter(a)) if next(iter(a)) == next(iter(b)) else f"{next(iter(a))}-vs-{next(iter(b))}": (
-                next(iter(a.values())),
-                next(iter(b.values())),
+        (key_a, response_a), (key_b, response_b) = next(iter(a.items())), next(iter(b.items()))
+        case_a, case_b = _CASE_KEY.match(key_a), _CASE_KEY.match(key_b)
+        if case_a and case_b and case_a.groups() != case_b.groups():
+            warnings.warn(
+                f"comparing {key_a} ({reference}) with {key_b} ({other}): different vehicles or speeds; "
+                "name the files by the case they hold if that is not meant",
+                ComparisonWarning,
+                stacklevel=2,
             )
-        }
+        pairs = {key_a if key_a == key_b else f"{key_a}-vs-{key_b}": (response_a, response_b)}
     else:
         common = [k for k in a if k in b]
         if not common:
@@ -92,8 +108,15 @@ def compare_sources(
                 f"{reference} holds cases {sorted(a)} and {other} holds {sorted(b)}: no case in common; "
                 "name the FE files by case key (FC_40kmh.csv) or compare two single runs"
             )
+        only_a, only_b = sorted(set(a) - set(b)), sorted(set(b) - set(a))
+        if only_a or only_b:
+            warnings.warn(
+                f"{len(only_a) + len(only_b)} case(s) without a partner not compared: only in {reference}: "
+                f"{only_a or 'none'}; only in {other}: {only_b or 'none'}",
+                ComparisonWarning,
+                stacklevel=2,
+            )
         pairs = {k: (a[k], b[k]) for k in common}
-    out = Path(out_dir)
     if align_on_contact:  # shifted once, so that the overlays show what was compared
         pairs = {
             k: (ra, shift_time(rb, first_contact_time(ra) - first_contact_time(rb)))

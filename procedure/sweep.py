@@ -40,7 +40,6 @@ import os
 import re
 import shutil
 import socket
-import tempfile
 import time
 import traceback
 import warnings
@@ -49,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pedcert.atomic import write_text
+from pedcert.atomic import staging_folder, write_text
 from pedcert.procedure.errors import DamagedCaseWarning, SweepError, SweepInputError
 
 __all__ = [
@@ -387,7 +386,9 @@ def _finished(
         if mismatch == "recompute":
             return None, None
         changed = sorted(
-            k for k in old.keys() | new.keys() if json.dumps(old.get(k)) != json.dumps(new.get(k))
+            k
+            for k in old.keys() | new.keys()
+            if json.dumps(old.get(k), sort_keys=True) != json.dumps(new.get(k), sort_keys=True)
         )
         details = "; ".join(f"{k}: {_short(old.get(k))} then, {_short(new.get(k))} now" for k in changed[:4])
         raise SweepInputError(
@@ -410,7 +411,7 @@ def _store(
     """Save one finished case atomically (a hidden folder renamed into place) or record its failure."""
     failed_path = cases_dir / f"{case.key}.failed.json"
     if reply["ok"]:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{case.key}.tmp-", dir=cases_dir))
+        tmp = staging_folder(cases_dir, case.key)  # the mode of an ordinary folder, not 0700
         try:
             save(reply["result"], tmp)
             record = {
@@ -513,7 +514,7 @@ def run_sweep(
             f"output folder {out} cannot be created or written ({error.strerror}: {error.filename}): give -o "
             "a folder path (new or one written by the same command) where you may write"
         ) from None
-    for stale in cases_dir.glob(".*.tmp-*"):  # left by a killed invocation: never complete
+    for stale in cases_dir.glob(".*.tmp"):  # left by a killed invocation: never complete
         shutil.rmtree(stale, ignore_errors=True)
 
     outcomes: dict[str, CaseOutcome] = {}

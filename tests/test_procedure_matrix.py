@@ -18,7 +18,7 @@ from pedcert.errors import InputError
 from pedcert.posture import load_posture, posture_targets, solve_posture
 from pedcert.procedure import cases as cases_module
 from pedcert.procedure.cases import CaseSettings, PostureSpec
-from pedcert.procedure.demo import DEMO_PLAN, DemoSettings, run_demo
+from pedcert.procedure.demo import DEMO_PLAN, DemoContext, DemoSettings, run_demo
 from pedcert.procedure.errors import ProcedureInputError
 from pedcert.procedure.matrix import load_matrix, run_matrix
 from pedcert.procedure.sensitivity import parse_variation, run_sensitivity
@@ -235,13 +235,15 @@ def test_demo_report_step_writes_the_report(tmp_path, matrix):
     # Reuse the module's matrix cases: the demo resumes them (same params) instead of recomputing.
     (tmp_path / "matrix").symlink_to(matrix, target_is_directory=True)
     report_step = next(step for step in DEMO_PLAN if step.name == "report")
-    ((step, summary, seconds),) = run_demo(tmp_path, settings, steps=[report_step])
+    context = DemoContext(tmp_path, settings, skipped=["corridors: no deck (needs the dyna extra)"])
+    ((step, summary, seconds),) = run_demo(tmp_path, steps=[report_step], context=context)
     assert step is report_step and seconds > 0
     assert "2 of 2 load cases with head impact" in summary
     page = (tmp_path / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 2
     assert "reference_hct_ms" in page and "<td>139.0</td>" in page
     assert "corridors step wrote no results" in page, "a step that did not run is said, not hidden"
+    assert "Left out of this run: corridors: no deck (needs the dyna extra)" in page
 
 
 def test_iso_mme_data_set_reads_back_as_the_run(matrix, tmp_path):
@@ -321,7 +323,7 @@ def test_rerun_over_damaged_case_folders_computes_them_again_with_a_warning(matr
     captured = capsys.readouterr()
     warnings = [line for line in captured.err.splitlines() if "damaged" in line]
     assert len(warnings) == 2 and all(w.startswith("pedcert: warning: case FC_") for w in warnings)
-    assert "FC_40kmh: its summary.json is missing, not valid JSON" in warnings[0]
+    assert "FC_40kmh: its summary.json does not match the manifest" in warnings[0]
     assert "FC_50kmh/case.json is not valid JSON" in warnings[1]
     assert "Traceback" not in captured.err
     assert captured.out.count("RECOMPUTED FC_") == 2
@@ -460,7 +462,7 @@ def test_sensitivity_rerun_recomputes_a_truncated_run_npz_and_summary(tmp_path, 
     captured = capsys.readouterr()
     damaged = [line for line in captured.err.splitlines() if "damaged" in line]
     assert len(damaged) == 2 and all(line.startswith("pedcert: warning: case FC_40kmh_") for line in damaged)
-    assert "run.npz is missing or not a NumPy archive" in damaged[0]
-    assert "summary.json is missing, not valid JSON" in damaged[1]
+    assert "its run.npz does not match the manifest (size changed" in damaged[0]
+    assert "its summary.json does not match the manifest" in damaged[1]
     assert "2 computed, 0 resumed" in captured.out and "Traceback" not in captured.err
     assert (tmp_path / "sensitivity.csv").read_text() == first, "recomputed cases give the same table"
