@@ -29,7 +29,15 @@ from pedcert.posture.collision import CollisionPrimitive, build_primitives, stre
 from pedcert.posture.errors import PostureInputError
 from pedcert.posture.landmarks import LANDMARK_NAMES, LandmarkDefinition, landmark_definitions
 
-__all__ = ["SCALE_AXES", "SCALE_FACTOR_LIMITS", "SCALE_GROUPS", "Pedestrian", "stretch_matrix"]
+__all__ = [
+    "MASS_RANGE_KG",
+    "SCALE_AXES",
+    "SCALE_FACTOR_LIMITS",
+    "SCALE_GROUPS",
+    "STATURE_RANGE_M",
+    "Pedestrian",
+    "stretch_matrix",
+]
 
 #: Segment-length scale groups: the joints whose bodies are stretched along their y axis.
 SCALE_GROUPS: dict[str, tuple[str, ...]] = {
@@ -45,8 +53,9 @@ SCALE_AXES: dict[str, int] = {"thigh": 1, "shank": 1, "trunk": 1, "neck": 1, "fo
 #: Range accepted by :meth:`Pedestrian.with_scale_factors` [-] (the IK's default bounds are narrower).
 SCALE_FACTOR_LIMITS: tuple[float, float] = (0.8, 1.2)
 
-_STATURE_RANGE_M = (1.2, 2.2)
-_MASS_RANGE_KG = (30.0, 150.0)
+#: Statures and masses :meth:`Pedestrian.load` rescales to [m], [kg] (bounds included).
+STATURE_RANGE_M: tuple[float, float] = (1.2, 2.2)
+MASS_RANGE_KG: tuple[float, float] = (30.0, 150.0)
 #: Defaults of HumanLoader when one of stature and mass is given [m], [kg].
 _LOADER_STATURE_M = 1.80
 _LOADER_MASS_KG = 74.712
@@ -237,8 +246,8 @@ class Pedestrian:
             With all scale factors 1.0.
         """
         for label, value, (lo, hi) in (
-            ("stature_m", stature_m, _STATURE_RANGE_M),
-            ("mass_kg", mass_kg, _MASS_RANGE_KG),
+            ("stature_m", stature_m, STATURE_RANGE_M),
+            ("mass_kg", mass_kg, MASS_RANGE_KG),
         ):
             if value is not None and not (np.isfinite(value) and lo <= value <= hi):
                 raise PostureInputError(

@@ -19,7 +19,8 @@ from types import MappingProxyType
 import numpy as np
 import pinocchio as pin
 
-from pedcert.atomic import write_text
+from pedcert.atomic import output_error, write_text
+from pedcert.errors import OutputError, PedcertError
 from pedcert.posture.conventions import TARGET_DEFINITIONS, measure_targets
 from pedcert.posture.errors import PostureInputError, TargetsNotMetError
 from pedcert.posture.pedestrian import Pedestrian
@@ -317,18 +318,99 @@ class PostureResult:
             },
         }
 
-    def save_json(self, path: str | os.PathLike[str]) -> Path:
-        """Write :meth:`to_dict` as JSON, atomically; return the path."""
-        return write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
+    def json_text(self) -> str:
+        """Return the text :meth:`save_json` writes: :meth:`to_dict` as indented JSON."""
+        return json.dumps(self.to_dict(), indent=2) + "\n"
 
-    def save_landmarks_csv(self, path: str | os.PathLike[str]) -> Path:
-        """Write the landmark target list for an FE positioning tool: name, x/y/z [mm], body, definition."""
+    def landmarks_csv_text(self) -> str:
+        """Return the text :meth:`save_landmarks_csv` writes: name, x/y/z [mm], body joint, definition."""
         bodies = {d.name: (d.joint, d.description) for d in self.pedestrian.landmark_definitions}
         lines = ["landmark,x_mm,y_mm,z_mm,body_joint,definition"]
         for name, (x, y, z) in self.landmarks_mm.items():
             joint, description = bodies.get(name, ("", ""))
             lines.append(f'{name},{x:.3f},{y:.3f},{z:.3f},{joint},"{description}"')
-        return write_text(path, "\n".join(lines) + "\n")
+        return "\n".join(lines) + "\n"
+
+    def save_json(self, path: str | os.PathLike[str]) -> Path:
+        """Write :meth:`to_dict` as JSON, atomically; return the path.
+
+        Raises
+        ------
+        pedcert.errors.OutputError
+            The file cannot be written (a folder in the way, no permission, a full disk); nothing is left
+            half-written.
+        """
+        return _write(path, self.json_text())
+
+    def save_landmarks_csv(self, path: str | os.PathLike[str]) -> Path:
+        """Write the landmark target list for an FE positioning tool: name, x/y/z [mm], body, definition.
+
+        Raises
+        ------
+        pedcert.errors.OutputError
+            The file cannot be written (as :meth:`save_json`).
+        """
+        return _write(path, self.landmarks_csv_text())
+
+
+def _write(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` atomically, an OS error (no permission, a full disk) becoming an OutputError."""
+    try:
+        return write_text(path, text)
+    except OutputError:
+        raise
+    except OSError as error:
+        raise output_error(path, error) from None
+
+
+def _damaged(source: str, what: str) -> PostureInputError:
+    """Return the error of a posture file whose content is not what :meth:`PostureResult.save_json` writes."""
+    return PostureInputError(
+        f"{source} is not a readable pedcert posture file: {what}; the file is damaged or was edited: write "
+        "it again with 'pedcert posture -o FILE' (PostureResult.save_json)"
+    )
+
+
+def _field(mapping: object, key: str, kind: type | tuple[type, ...], source: str, where: str = "") -> object:
+    """Return ``mapping[key]`` if ``mapping`` is an object holding it as ``kind``; else a _damaged error."""
+    name = f"{where}.{key}" if where else key
+    if not isinstance(mapping, dict) or key not in mapping:
+        raise _damaged(source, f"field {name!r} is missing")
+    value = mapping[key]
+    if not isinstance(value, kind) or (isinstance(value, bool) and bool not in _kinds(kind)):
+        raise _damaged(source, f"field {name!r} is {_show(value)}, expected {_kind_name(kind)}")
+    return value
+
+
+def _kinds(kind: type | tuple[type, ...]) -> tuple[type, ...]:
+    return kind if isinstance(kind, tuple) else (kind,)
+
+
+def _kind_name(kind: type | tuple[type, ...]) -> str:
+    names = {dict: "an object", list: "a list", str: "a text", int: "an integer", float: "a number"}
+    names |= {type(None): "null"}
+    return " or ".join(dict.fromkeys(names.get(k, k.__name__) for k in _kinds(kind)))
+
+
+def _show(value: object) -> str:
+    """Return a short representation of a JSON value for a message."""
+    text = json.dumps(value) if not isinstance(value, float) or math.isfinite(value) else repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+_NUMBER = (int, float)
+
+
+def _finite(value: object, source: str, name: str, positive: bool = False) -> float:
+    """Return a JSON number as a finite float (positive if asked); else a _damaged error."""
+    if isinstance(value, bool) or not isinstance(value, _NUMBER):
+        raise _damaged(source, f"{name} is {_show(value)}, expected a number")
+    number = float(value)  # an integer too large for a float raises OverflowError, caught by load_posture
+    if not math.isfinite(number) or (positive and number <= 0.0):
+        raise _damaged(
+            source, f"{name} is {_show(value)}, expected a {'positive' if positive else 'finite'} number"
+        )
+    return number
 
 
 def load_posture(path: str | os.PathLike[str]) -> PostureResult:
@@ -337,38 +419,101 @@ def load_posture(path: str | os.PathLike[str]) -> PostureResult:
     Raises
     ------
     PostureInputError
-        If the file is missing, not a pedcert posture, or its landmarks do not match the rebuilt model.
+        If the file is missing, not UTF-8 JSON, not a pedcert posture, damaged (a field missing or of the
+        wrong kind: the field is named), or its landmarks do not match the rebuilt model.
     """
     source = str(path)
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as error:
-        raise PostureInputError(f"cannot read posture {source!r}: {error.strerror}") from None
+        data = Path(path).read_bytes()
+    except (OSError, ValueError) as error:  # ValueError: a path with a NUL byte
+        raise PostureInputError(
+            f"cannot read posture {source}: {getattr(error, 'strerror', None) or error}; give the path of a "
+            "file written by 'pedcert posture -o FILE'"
+        ) from None
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as error:
+        raise PostureInputError(
+            f"{source} is not a pedcert posture file: not UTF-8 text (byte 0x{data[error.start]:02x} at "
+            f"offset {error.start}); give a file written by 'pedcert posture -o FILE'"
+        ) from None
     except json.JSONDecodeError as error:
-        raise PostureInputError(f"{source} is not JSON ({error.msg} at line {error.lineno})") from None
+        raise PostureInputError(
+            f"{source} is not JSON ({error.msg} at line {error.lineno}); give a file written by "
+            "'pedcert posture -o FILE'"
+        ) from None
+    except (RecursionError, ValueError) as error:  # nested too deeply; an integer of over 4300 digits
+        what = "JSON nested too deeply" if isinstance(error, RecursionError) else str(error).split(";")[0]
+        raise PostureInputError(
+            f"{source} is not a pedcert posture file: {what}; give a file written by 'pedcert posture -o "
+            "FILE'"
+        ) from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise PostureInputError(f"{source} is not a pedcert posture file (expected format {FORMAT!r})")
-    ped = doc["pedestrian"]
-    pedestrian = Pedestrian.load(ped["stature_m"], ped["mass_kg"]).with_scale_factors(ped["scale_factors"])
-    entries = doc["targets"]
-    targets = PostureTargets.from_edge_units(
-        {name: entry["requested"] for name, entry in entries.items()}, doc["model"], doc["posture_id"], source
+    try:
+        return _rebuild(doc, source)
+    except PostureInputError as error:  # from the model's own checks: add the file unless named
+        if source in str(error):
+            raise
+        raise PostureInputError(f"{source}: {error}") from None
+    except PedcertError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as error:
+        raise _damaged(source, f"{type(error).__name__}: {error}") from None
+
+
+def _rebuild(doc: dict, source: str) -> PostureResult:
+    """Rebuild the result of a posture document whose format tag has been checked (see load_posture)."""
+    ped = _field(doc, "pedestrian", dict, source)
+    stature, mass = (
+        _field(ped, key, (int, float, type(None)), source, "pedestrian") for key in ("stature_m", "mass_kg")
     )
-    tolerances = {entry["unit"]: entry["tolerance"] for entry in entries.values()}
+    factors = _field(ped, "scale_factors", dict, source, "pedestrian")
+    pedestrian = Pedestrian.load(stature, mass).with_scale_factors(
+        {group: _finite(value, source, f"scale factor {group}") for group, value in factors.items()}
+    )
+    entries = _field(doc, "targets", dict, source)
+    requested, tolerances = {}, {}
+    for name, entry in entries.items():
+        unit = _field(entry, "unit", str, source, f"targets.{name}")
+        if name in TARGET_COLUMNS and unit != ("mm" if name in LENGTH_TARGETS else "deg"):
+            raise _damaged(source, f"target {name} has unit {unit!r}")
+        requested[name] = _finite(
+            _field(entry, "requested", _NUMBER, source, f"targets.{name}"), source, name
+        )
+        tolerance = _field(entry, "tolerance", _NUMBER, source, f"targets.{name}")
+        tolerances[unit] = _finite(tolerance, source, f"tolerance of {name}", positive=True)
+    posture_id = _field(doc, "posture_id", (int, type(None)), source)
+    targets = PostureTargets.from_edge_units(requested, _field(doc, "model", str, source), posture_id, source)
+    q = _field(doc, "q", list, source)
+    if not all(isinstance(value, _NUMBER) and not isinstance(value, bool) for value in q):
+        raise _damaged(source, "field 'q' holds something other than numbers")
+    if len(q) != pedestrian.model.nq:
+        raise _damaged(source, f"field 'q' has {len(q)} values, expected {pedestrian.model.nq}")
     solver = doc.get("solver", {})
+    if not isinstance(solver, dict):
+        raise _damaged(source, f"field 'solver' is {_show(solver)}, expected an object")
+    limits = solver.get("active_limits", [])
+    if not isinstance(limits, list) or not all(isinstance(name, str) for name in limits):
+        raise _damaged(source, "field 'solver.active_limits' is not a list of names")
     result = PostureResult.build(
         targets,
         pedestrian,
-        np.asarray(doc["q"], dtype=float),
+        np.asarray(q, dtype=float),
         tolerance_mm=tolerances.get("mm", 2.0),
         tolerance_deg=tolerances.get("deg", 0.5),
-        iterations=int(solver.get("iterations", 0)),
-        wall_time_s=float(solver.get("wall_time_s", 0.0)),
-        cost=float(solver.get("cost", 0.0)),
-        active_limits=tuple(solver.get("active_limits", ())),
+        iterations=int(_finite(solver.get("iterations", 0), source, "solver.iterations")),
+        wall_time_s=_finite(solver.get("wall_time_s", 0.0), source, "solver.wall_time_s"),
+        cost=_finite(solver.get("cost", 0.0), source, "solver.cost"),
+        active_limits=tuple(limits),
     )
-    for name, stored in doc["landmarks_mm"].items():
-        if np.max(np.abs(np.subtract(result.landmarks_mm[name], stored))) > 1e-6:
+    for name, stored in _field(doc, "landmarks_mm", dict, source).items():
+        if name not in result.landmarks_mm:
+            raise _damaged(source, f"unknown landmark {name!r}")
+        if not (isinstance(stored, list) and len(stored) == 3):
+            raise _damaged(source, f"landmark {name} is {_show(stored)}, expected [x, y, z] in mm")
+        position = [_finite(value, source, f"landmark {name}") for value in stored]
+        if np.max(np.abs(np.subtract(result.landmarks_mm[name], position))) > 1e-6:
             raise PostureInputError(
                 f"{source}: landmark {name} at {stored} mm in the file but {list(result.landmarks_mm[name])} "
                 "mm on the rebuilt pedestrian; the file was written by a different model version"

@@ -8,7 +8,6 @@ transcription of Table AVI of Klug et al. (IRCOBI 2017, IRC-17-64): THUMS postur
 from __future__ import annotations
 
 import csv
-import io
 import math
 import os
 import re
@@ -127,46 +126,112 @@ class PostureTargets:
         return PostureTargets.from_edge_units(merged, self.model, self.posture_id, self.source)
 
 
-def _parse(text: str, source: str, require_all: bool) -> tuple[PostureTargets, ...]:
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
+def _header_hint(header: list[str]) -> str:
+    """Return a hint for a header that is one cell holding another separator (';' or tab), else ""."""
+    for separator, name in ((";", "semicolons"), ("\t", "tabs")):
+        if len(header) == 1 and separator in header[0]:
+            return f"; the header seems separated by {name}: save the table with commas as separators"
+    return ""
+
+
+def _cell_number(cell: str, source: str, line: int, name: str) -> float:
+    """Parse one target cell (mm or deg) as a finite number; the error names the row, column and value."""
+    unit = "mm" if name in LENGTH_TARGETS else "deg"
+    if not cell:
+        raise PostureInputError(f"{source}: row {line}, column {name} is empty; give a number ({unit})")
+    try:
+        value = float(cell)
+    except ValueError:
         raise PostureInputError(
-            f"{source}: no rows; expected a header with the columns {list(TARGET_COLUMNS)}"
+            f"{source}: row {line}, column {name}: {cell!r} is not a number ({unit})"
+        ) from None
+    if not math.isfinite(value):
+        raise PostureInputError(
+            f"{source}: row {line}, column {name}: {cell!r} is not finite; give a number ({unit})"
         )
-    reader = csv.DictReader(io.StringIO("\n".join(lines)))
-    header = [name.strip() for name in reader.fieldnames or []]
-    reader.fieldnames = header
+    return value
+
+
+def _posture_number(cell: str, source: str, line: int) -> int | None:
+    """Parse the optional ``posture`` cell: empty, or a positive integer."""
+    if not cell:
+        return None
+    try:
+        number = int(cell)
+    except ValueError:
+        number = None
+    if number is None or number < 1:
+        raise PostureInputError(
+            f"{source}: row {line}: posture {cell!r} is not a posture number; give a whole number 1, 2, ... "
+            "or leave the cell empty"
+        )
+    return number
+
+
+def _parse(text: str, source: str, require_all: bool) -> tuple[PostureTargets, ...]:
+    # The lines the CSV reader sees, and for each its line number in the file (comments and blanks dropped).
+    kept = [
+        (number, line)
+        for number, line in enumerate(text.splitlines(), start=1)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
+    if not kept:
+        raise PostureInputError(
+            f"{source}: no rows; expected a header with the columns {list(TARGET_COLUMNS)}, then one row per "
+            "posture"
+        )
+    reader = csv.reader(line for _, line in kept)
+    try:
+        header = [name.strip() for name in next(reader)]
+        cells = [(kept[reader.line_num - 1][0], row) for row in reader]
+    except csv.Error as error:
+        line = kept[min(max(reader.line_num, 1), len(kept)) - 1][0]
+        raise PostureInputError(
+            f"{source}: row {line} is not valid CSV ({error}); save the table as plain comma-separated text"
+        ) from None
+    twice = sorted({name for name in header if name and header.count(name) > 1})
+    if twice:
+        raise PostureInputError(
+            f"{source}: column(s) {twice} appear more than once in the header (line {kept[0][0]}); give each "
+            "column once"
+        )
     missing = [name for name in TARGET_COLUMNS if name not in header]
     if missing and require_all:
         raise PostureInputError(
             f"{source}: missing target column(s) {missing}; a posture table needs the columns "
-            f"{list(TARGET_COLUMNS)} (lengths in mm, angles in deg)"
+            f"{list(TARGET_COLUMNS)} (lengths in mm, angles in deg){_header_hint(header)}"
         )
     present = [name for name in TARGET_COLUMNS if name in header]
     if not present:
         raise PostureInputError(
             f"{source}: none of the target columns {list(TARGET_COLUMNS)} in header {header}"
+            f"{_header_hint(header)}"
         )
+    if not cells:
+        raise PostureInputError(
+            f"{source} has a header but no rows; add one row per posture below the header (line {kept[0][0]})"
+        )
+    column = {name: index for index, name in enumerate(header)}
     rows = []
-    for number, row in enumerate(reader, start=2):
-        values = {}
-        for name in present:
-            cell = (row.get(name) or "").strip()
-            try:
-                values[name] = float(cell)
-            except ValueError:
-                raise PostureInputError(
-                    f"{source}: row {number}, column {name}: {cell!r} is not a number "
-                    f"({'mm' if name in LENGTH_TARGETS else 'deg'})"
-                ) from None
-        model = (row.get("model") or "custom").strip()
-        posture = (row.get("posture") or "").strip()
-        try:
-            posture_id = int(posture) if posture else None
-        except ValueError:
+    seen: dict[tuple[str, int], int] = {}
+    for line, row in cells:
+        if any(cell.strip() for cell in row[len(header) :]):
             raise PostureInputError(
-                f"{source}: row {number}: posture {posture!r} is not an integer"
-            ) from None
+                f"{source}: row {line} has {len(row)} cells but the header has {len(header)} columns; remove "
+                "the extra cells (a decimal comma? write 1.5, not 1,5)"
+            )
+        row = [cell.strip() for cell in row] + [""] * (len(header) - len(row))
+        values = {name: _cell_number(row[column[name]], source, line, name) for name in present}
+        model = (row[column["model"]] if "model" in column else "") or "custom"
+        posture_id = _posture_number(row[column["posture"]], source, line) if "posture" in column else None
+        if posture_id is not None:
+            key = (model.casefold(), posture_id)
+            if key in seen:
+                raise PostureInputError(
+                    f"{source}: rows {seen[key]} and {line} are both {model} posture {posture_id}; each row "
+                    "needs its own model and posture number: give one of them a distinct posture number"
+                )
+            seen[key] = line
         rows.append(PostureTargets.from_edge_units(values, model, posture_id, source))
     return tuple(rows)
 
@@ -270,11 +335,24 @@ def read_targets_csv(path: str | os.PathLike[str], require_all: bool = True) -> 
     Raises
     ------
     PostureInputError
-        For a missing file, a missing column (named) or a cell that is not a number (row and column named).
+        For a missing or unreadable file, one that is not UTF-8 text or not CSV, a header without rows, a
+        missing or repeated column (named), a cell that is not a finite number (row and column named), or two
+        rows with the same model and posture number (both rows named). Rows are numbered by their line in the
+        file.
     """
     source = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as error:
-        raise PostureInputError(f"cannot read posture targets {source!r}: {error.strerror}") from None
+        data = Path(path).read_bytes()
+    except (OSError, ValueError) as error:  # ValueError: a path with a NUL byte
+        raise PostureInputError(
+            f"cannot read posture targets {source}: {getattr(error, 'strerror', None) or error}; give the "
+            "path of a readable CSV file with the columns of postures.csv"
+        ) from None
+    try:
+        text = data.decode("utf-8-sig")  # a byte-order mark (spreadsheet export) is dropped
+    except UnicodeDecodeError as error:
+        raise PostureInputError(
+            f"{source} is not a UTF-8 text file (byte 0x{data[error.start]:02x} at offset {error.start}); "
+            "give a CSV table saved as UTF-8 text, with the columns of postures.csv"
+        ) from None
     return _parse(text, source, require_all)

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from pedcert.atomic import check_manifest
 from pedcert.cli import main
 from pedcert.posture import load_posture
 
@@ -71,4 +72,12 @@ def test_all_rows_print_worst_residuals(capsys, tmp_path):
     stdout = capsys.readouterr().out
     assert stdout.count("THUMS posture") == 11 and stdout.count("GHBMC posture") == 3
     assert "MISSED" not in stdout
-    assert len(list((tmp_path / "all").glob("*.json"))) == 14
+    assert len(list((tmp_path / "all").glob("*_[0-9][0-9].json"))) == 14
+    assert check_manifest(tmp_path / "all") is None  # the folder is complete: every file as written
+    assert main(["posture", "--all", "--model", "GHBMC", "-o", str(tmp_path / "all")]) == 0
+    assert sorted(p.name for p in (tmp_path / "all").glob("*.json")) == [
+        "GHBMC_01.json",
+        "GHBMC_02.json",
+        "GHBMC_03.json",
+        "manifest.json",
+    ]  # a folder pedcert wrote is replaced as a whole: no stale THUMS rows beside the new ones
