@@ -7,7 +7,7 @@ STAMP := $(VENV)/.pedcert-installed
 OUT ?= out
 export MPLBACKEND := Agg
 
-.PHONY: demo test install clean
+.PHONY: demo test install browser clean
 
 install: $(STAMP)
 
@@ -22,10 +22,19 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --no-deps 'pyisomme==1.1.0'
 	touch $(STAMP)
 
+# The report's browser test opens out/report.html in headless Chromium (Debian's package). Installed here
+# when missing and this is root (CI, the project's machines); otherwise install it yourself.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "installing chromium (for the report's browser test)"; \
+	    (apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null); \
+	  else echo "make test needs chromium for the report's browser test: sudo apt-get install chromium"; exit 1; fi; }
+
 demo: $(STAMP)
 	$(BIN)/pedcert demo -o $(OUT)
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest --nbmake tests $(wildcard notebooks/*.ipynb)

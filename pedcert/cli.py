@@ -9,7 +9,7 @@ arguments returning the exit code) with ``set_defaults`` (``pedcert demo`` is th
   exits with code 2; ``--debug`` shows the traceback instead;
 - a usage error (unknown option, missing argument) prints one line and exits with code 2;
 - an OS error of a write (a full disk, no permission) prints one line naming the path and exits with 2;
-- Ctrl-C exits with code 130.
+- Ctrl-C exits with code 130; a closed pipe on stdout (``pedcert ... | head -1``) exits quietly with 141.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import argparse
 import errno
 import importlib
 import importlib.util
+import os
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
@@ -78,6 +79,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = " ".join(str(error).split())
         print(f"pedcert: error: {message}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of stdout went away (pedcert ... | head): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except OSError as error:
         if args.debug or error.errno not in _OUTPUT_ERRNOS:
             raise
