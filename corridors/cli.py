@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from pedcert.corridors.corridor import (
     DEFAULT_STEP,
@@ -13,7 +14,8 @@ from pedcert.corridors.corridor import (
 )
 from pedcert.corridors.curves import SYNTHETIC_NOTE, ForceDeflectionCurve, read_curves
 from pedcert.corridors.errors import CorridorInputError
-from pedcert.corridors.fit import fit_region
+from pedcert.corridors.fit import MAX_RESTARTS, fit_region
+from pedcert.corridors.outputs import check_distinct, check_output_path
 from pedcert.corridors.parameters import LOAD_CASES, REGIONS
 
 __all__ = ["register"]
@@ -23,13 +25,13 @@ def _synthetic(paths: list[str]) -> bool:
     """Return True when an input file's leading comments label its data SYNTHETIC (as the demo fleet's do)."""
     for path in paths:
         try:
-            with open(path, encoding="utf-8") as stream:
+            with open(path, encoding="utf-8-sig") as stream:
                 for line in stream:
                     if not line.startswith("#"):
                         break
                     if "SYNTHETIC" in line:
                         return True
-        except OSError:
+        except (OSError, UnicodeDecodeError):
             continue  # the reader reports unreadable files with its own message
     return False
 
@@ -47,18 +49,60 @@ def _corridor_table(corridors: dict[str, Corridor]) -> str:
     return "\n".join(lines)
 
 
-def _step(args: argparse.Namespace) -> float:
-    step = args.step_mm * 1e-3
-    if not 0.01 <= args.step_mm <= 50.0:
+#: Ranges of the numeric options, (lowest, highest), as their help states them (--min-count: 1 to the
+#: number of vehicles of a load case, checked when the corridors are built).
+STEP_MM_RANGE = (0.01, 50.0)
+RESTARTS_RANGE = (0, MAX_RESTARTS)
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Check every numeric option against the range its help states (before reading or computing)."""
+    low, high = STEP_MM_RANGE
+    if not (math.isfinite(args.step_mm) and low <= args.step_mm <= high):
         raise CorridorInputError(
-            "--step-mm out of range", value=args.step_mm, fix="use 0.01 to 50 mm, e.g. 2.5"
+            "--step-mm out of range", value=args.step_mm, fix=f"use {low:g} to {high:g} mm, e.g. 2.5"
         )
-    return step
+    if args.min_count is not None and args.min_count < 1:
+        raise CorridorInputError(
+            "--min-count out of range",
+            value=args.min_count,
+            fix="use 1 to the number of vehicles of a load case, or leave it out (half the vehicles)",
+        )
+    restarts = getattr(args, "restarts", None)
+    if restarts is not None and not RESTARTS_RANGE[0] <= restarts <= RESTARTS_RANGE[1]:
+        raise CorridorInputError(
+            "--restarts out of range",
+            value=restarts,
+            fix=f"use {RESTARTS_RANGE[0]} to {RESTARTS_RANGE[1]} restarts, e.g. 2 (the default)",
+        )
+
+
+def _check_outputs(
+    args: argparse.Namespace, inputs: list[str], outputs: dict[str, tuple[str | None, str, str]]
+) -> None:
+    """Check the outputs (``{option: (path, what, example name)}``, unset ones skipped) before computing."""
+    given = {option: item for option, item in outputs.items() if item[0] is not None}
+    for option, (path, what, example) in given.items():
+        check_output_path(path, f"{what} ({option})", example)
+    check_distinct({option: item[0] for option, item in given.items()}, inputs)
+    if args.plot is not None:
+        from pedcert.corridors.plots import figure_format
+
+        figure_format(args.plot)
 
 
 def _build(args: argparse.Namespace) -> int:
+    _check_options(args)
+    _check_outputs(
+        args,
+        args.curves,
+        {
+            "-o": (args.output, "corridors CSV", "corridors.csv"),
+            "--plot": (args.plot, "figure", "corridors.png"),
+        },
+    )
     curves = read_curves(args.curves)
-    corridors = build_corridors(curves, _step(args), args.min_count)
+    corridors = build_corridors(curves, args.step_mm * 1e-3, args.min_count)
     synthetic = _synthetic(args.curves)
     write_corridors_csv(args.output, corridors, note=SYNTHETIC_NOTE if synthetic else "")
     print(_corridor_table(corridors))
@@ -79,10 +123,25 @@ def _fit(args: argparse.Namespace) -> int:
             value={"curves": args.curves, "corridors": args.corridors},
             fix="pedcert corridors fit CURVES... --region R, or --corridors corridors.csv --region R",
         )
+    _check_options(args)
+    inputs = args.curves or [args.corridors]
+    _check_outputs(
+        args,
+        inputs,
+        {
+            "-o": (args.output, "fit result JSON", "fit.json"),
+            "--plot": (args.plot, "figure", "fit.png"),
+            "--dyna": (args.dyna, "LS-DYNA deck", "foam.k"),
+        },
+    )
+    if args.dyna:
+        from pedcert.corridors.dyna import _dyna
+
+        _dyna()  # the extra is there, before the fit runs
     curves: list[ForceDeflectionCurve] = []
     if args.curves:
         curves = read_curves(args.curves)
-        corridors = build_corridors(curves, _step(args), args.min_count)
+        corridors = build_corridors(curves, args.step_mm * 1e-3, args.min_count)
     else:
         corridors = read_corridors_csv(args.corridors)
     result = fit_region(args.region, corridors, load_cases=args.load_cases, restarts=args.restarts)
@@ -95,7 +154,7 @@ def _fit(args: argparse.Namespace) -> int:
 
         chosen = {c.load_case: corridors[c.load_case] for c in result.load_cases}
         title = f"GV {args.region} fit"
-        if _synthetic(args.curves or [args.corridors]):
+        if _synthetic(inputs):
             title += f" to the {SYNTHETIC_NOTE}"
         save_figure(plot_corridors(chosen, curves, result, title=title), args.plot)
         print(f"wrote {args.plot}")
@@ -112,13 +171,15 @@ def _common(parser: argparse.ArgumentParser) -> None:
         "--step-mm",
         type=float,
         default=DEFAULT_STEP * 1e3,
-        help="deflection step of the corridor grid [mm] (default: 2.5)",
+        help=f"deflection step of the corridor grid [mm], {STEP_MM_RANGE[0]:g} to {STEP_MM_RANGE[1]:g} "
+        "(default: 2.5)",
     )
     parser.add_argument(
         "--min-count",
         type=int,
         default=None,
-        help="vehicles a grid point needs to count (default: half the vehicles, rounded up)",
+        help="vehicles a grid point needs to count, 1 to the number of vehicles of a load case "
+        "(default: half the vehicles, rounded up)",
     )
 
 
@@ -161,7 +222,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="CASE",
         help="load cases to fit together (default: the region's CL and BC)",
     )
-    fit.add_argument("--restarts", type=int, default=2, help="deterministic restarts (0-3, default 2)")
+    fit.add_argument(
+        "--restarts",
+        type=int,
+        default=2,
+        help=f"deterministic restarts, {RESTARTS_RANGE[0]} to {RESTARTS_RANGE[1]} (default: 2)",
+    )
     fit.add_argument("-o", "--output", metavar="JSON", help="write the fit result as JSON")
     fit.add_argument("--plot", metavar="PNG", help="plot corridors, vehicles and the fitted response")
     fit.add_argument("--dyna", metavar="K", help="write *MAT_FU_CHANG_FOAM and curves (kg, mm, ms, GPa)")

@@ -12,6 +12,7 @@ of the vehicles, rounded up, at least 1) are left out, so the corridor ends wher
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,8 +21,9 @@ import numpy as np
 
 from pedcert.arrays import read_only
 from pedcert.atomic import atomic_write
-from pedcert.corridors.curves import ForceDeflectionCurve, _cell, _number, _rows
+from pedcert.corridors.curves import ForceDeflectionCurve, _cell, _number, _require_rows, _rows
 from pedcert.corridors.errors import CorridorInputError
+from pedcert.corridors.outputs import writing
 from pedcert.corridors.parameters import LOAD_CASES
 
 __all__ = [
@@ -216,7 +218,7 @@ def build_corridor(
         min_count = max(1, math.ceil(len(curves) / 2))
     if not 1 <= min_count <= len(curves):
         raise CorridorInputError(
-            f"min_count must lie between 1 and the number of vehicles ({len(curves)})",
+            f"min_count must lie between 1 and the number of vehicles at {cases[0]} ({len(curves)})",
             value=min_count,
             fix="lower --min-count or add vehicles",
         )
@@ -264,7 +266,7 @@ _COLUMNS = (
 )
 
 
-def write_corridors_csv(path: str | Path, corridors: dict[str, Corridor], note: str = "") -> Path:
+def write_corridors_csv(path: str | os.PathLike[str], corridors: dict[str, Corridor], note: str = "") -> Path:
     """Write corridors as one long CSV table (mm, kN), atomically; ``note`` becomes a comment line."""
     lines = ["# pedcert stiffness corridors (median and min/max over vehicles); deflection mm, force kN"]
     if note:
@@ -283,15 +285,93 @@ def write_corridors_csv(path: str | Path, corridors: dict[str, Corridor], note: 
                     f"{band.lower[i] * 1e-3:.9g},{band.upper[i] * 1e-3:.9g},{int(band.count[i])},"
                     f"{band.turn[i] * 1e3:.6g}"
                 )
-    with atomic_write(path) as stream:
+    target = Path(path)
+    with writing(target, "corridors CSV"), atomic_write(target) as stream:
         stream.write("\n".join(lines) + "\n")
-    return Path(path)
+    return target
 
 
-def read_corridors_csv(path: str | Path) -> dict[str, Corridor]:
-    """Read corridors written by :func:`write_corridors_csv` (``pedcert corridors build -o``)."""
+def _corridor_comments(comments: list[tuple[int, str]], path: Path) -> dict[str, tuple[int, dict[str, str]]]:
+    """Parse the ``# corridor: CASE step_mm=.. min_count=.. max_deflection_mm=.. vehicles=..`` lines."""
+    meta: dict[str, tuple[int, dict[str, str]]] = {}
+    for number, text in comments:
+        if not text.startswith("# corridor:"):
+            continue
+        words = text.split(":", 1)[1].split()
+        if not words or words[0] not in LOAD_CASES:
+            raise CorridorInputError(
+                "a '# corridor:' line must name a load case",
+                value=text,
+                fix=f"start it with one of {', '.join(LOAD_CASES)}, or write the file again with "
+                "'pedcert corridors build'",
+                file=path,
+                line=number,
+            )
+        info = dict(p.split("=", 1) for p in words[1:] if "=" in p)
+        info["vehicles"] = text.split("vehicles=", 1)[1] if "vehicles=" in text else ""
+        meta[words[0]] = (number, info)
+    return meta
+
+
+def _meta_number(info: dict[str, str], key: str, default: float, path: Path, line: int | None) -> float:
+    """Return a positive finite number of a '# corridor:' line (``default`` when absent)."""
+    text = info.get(key)
+    if text is None:
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise CorridorInputError(
+            f"{key} of a '# corridor:' line must be a positive number",
+            value=text,
+            fix="correct it, or write the file again with 'pedcert corridors build'",
+            file=path,
+            line=line,
+        )
+    return value
+
+
+def _check_band(case: str, branch: str, table: np.ndarray, lines: list[int], path: Path) -> None:
+    """Check the rows of one branch: values non-negative, lower <= median <= upper, deflection increasing."""
+    checks = (
+        (table[:, [0, 1, 2, 3, 5]] < 0.0).any(axis=1),
+        table[:, 4] < 1.0,
+        (table[:, 2] > table[:, 1]) | (table[:, 1] > table[:, 3]),
+        np.concatenate([[False], np.diff(table[:, 0]) <= 0.0]),
+    )
+    problems = (
+        "deflections, forces and turn_mm must be non-negative",
+        "vehicles_count must be at least 1",
+        "the forces must be ordered lower_kN <= median_kN <= upper_kN",
+        "deflection_mm must increase along the branch",
+    )
+    for bad, problem in zip(checks, problems, strict=True):
+        rows = np.flatnonzero(bad)
+        if rows.size:
+            i = int(rows[0])
+            raise CorridorInputError(
+                f"{case} {branch}: {problem}",
+                value=",".join(f"{v:g}" for v in table[i]),
+                fix="correct the row, or write the file again with 'pedcert corridors build'",
+                file=path,
+                line=lines[i],
+            )
+
+
+def read_corridors_csv(path: str | os.PathLike[str]) -> dict[str, Corridor]:
+    """Read corridors written by :func:`write_corridors_csv` (``pedcert corridors build -o``).
+
+    Raises
+    ------
+    CorridorInputError
+        On a missing, unreadable or binary file, a missing column, a header without data rows, an invalid
+        cell or ``# corridor:`` line, and rows out of order (naming the file and the line).
+    """
     path = Path(path)
-    header, rows, _ = _rows(path)
+    table = _rows(path, "corridors file")
+    header, rows = table.header, table.rows
     missing = [c for c in _COLUMNS if c not in header]
     if missing:
         raise CorridorInputError(
@@ -299,17 +379,16 @@ def read_corridors_csv(path: str | Path) -> dict[str, Corridor]:
             value=",".join(header),
             fix="write it with 'pedcert corridors build CURVES -o corridors.csv'",
             file=path,
+            line=table.header_line,
         )
-    meta: dict[str, dict[str, str]] = {}
-    for text in path.read_text(encoding="utf-8").splitlines():
-        if text.startswith("# corridor:"):
-            case, *pairs = text.split(":", 1)[1].split()
-            meta[case] = dict(p.split("=", 1) for p in pairs if "=" in p)
-            meta[case]["vehicles"] = text.split("vehicles=", 1)[1] if "vehicles=" in text else ""
+    _require_rows(table, path, "write it with 'pedcert corridors build CURVES -o corridors.csv'")
+    meta = _corridor_comments(table.comments, path)
     index = {name: header.index(name) for name in _COLUMNS}
     data: dict[tuple[str, str], list[list[float]]] = {}
+    lines: dict[tuple[str, str], list[int]] = {}
     for number, cells in rows:
-        case, branch = cells[index["load_case"]], cells[index["branch"]]
+        case = _cell(cells, index["load_case"], "load_case", path, number)
+        branch = _cell(cells, index["branch"], "branch", path, number)
         if case not in LOAD_CASES or branch not in ("loading", "unloading"):
             raise CorridorInputError(
                 "unknown load case or branch",
@@ -320,33 +399,45 @@ def read_corridors_csv(path: str | Path) -> dict[str, Corridor]:
             )
         values = [_number(_cell(cells, index[n], n, path, number), n, path, number) for n in _COLUMNS[2:]]
         data.setdefault((case, branch), []).append(values)
+        lines.setdefault((case, branch), []).append(number)
     corridors = {}
     for case in LOAD_CASES:
         if (case, "loading") not in data:
+            if (case, "unloading") in data:
+                raise CorridorInputError(
+                    f"the {case} corridor has unloading rows but no loading rows",
+                    value=case,
+                    fix="give its loading rows, or write the file again with 'pedcert corridors build'",
+                    file=path,
+                    line=lines[(case, "unloading")][0],
+                )
             continue
         bands = []
         for branch in ("loading", "unloading"):
-            table = np.array(data.get((case, branch), np.empty((0, 6))), dtype=float).reshape(-1, 6)
+            values = np.array(data.get((case, branch), np.empty((0, 6))), dtype=float).reshape(-1, 6)
+            _check_band(case, branch, values, lines.get((case, branch), []), path)
             bands.append(
                 Band(
-                    deflection=table[:, 0] * 1e-3,
-                    median=table[:, 1] * 1e3,
-                    lower=table[:, 2] * 1e3,
-                    upper=table[:, 3] * 1e3,
-                    count=table[:, 4],
-                    turn=table[:, 5] * 1e-3,
+                    deflection=values[:, 0] * 1e-3,
+                    median=values[:, 1] * 1e3,
+                    lower=values[:, 2] * 1e3,
+                    upper=values[:, 3] * 1e3,
+                    count=values[:, 4],
+                    turn=values[:, 5] * 1e-3,
                 )
             )
-        info = meta.get(case, {})
+        line, info = meta.get(case, (None, {}))
+        step = _meta_number(info, "step_mm", DEFAULT_STEP * 1e3, path, line)
+        min_count = _meta_number(info, "min_count", 1.0, path, line)
+        reached = float(bands[0].deflection[-1] * 1e3)
+        max_deflection = _meta_number(info, "max_deflection_mm", max(reached, 1e-9), path, line)
         corridors[case] = Corridor(
             load_case=case,
             loading=bands[0],
             unloading=bands[1],
-            step=float(info.get("step_mm", DEFAULT_STEP * 1e3)) * 1e-3,
-            min_count=int(info.get("min_count", 1)),
-            max_deflection=float(info.get("max_deflection_mm", bands[0].deflection[-1] * 1e3)) * 1e-3,
+            step=step * 1e-3,
+            min_count=int(min_count),
+            max_deflection=max_deflection * 1e-3,
             vehicles=tuple(info.get("vehicles", "").split()),
         )
-    if not corridors:
-        raise CorridorInputError("no corridor in the file", value=str(path), fix="check the file", file=path)
     return corridors

@@ -15,10 +15,12 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from importlib.resources import as_file, files
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -163,31 +165,82 @@ def _number(cell: str, column: str, path: Path, line: int) -> float:
     return value
 
 
-def _rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]], dict[str, str]]:
-    """Return the header, the data rows with their line numbers, and ``# key: value`` comments."""
+class _Table(NamedTuple):
+    """A CSV file as read by :func:`_rows`."""
+
+    header: list[str]
+    header_line: int
+    rows: list[tuple[int, list[str]]]
+    meta: dict[str, str]
+    comments: list[tuple[int, str]]
+
+
+def _text(path: Path, kind: str) -> str:
+    """Return the UTF-8 text of ``path``; a missing, unreadable or binary file is a CorridorInputError."""
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        data = path.read_bytes()
     except OSError as error:
         raise CorridorInputError(
-            "cannot read the curve file", value=str(path), fix=f"check the path ({error.strerror})"
+            f"cannot read the {kind}",
+            value=str(path),
+            fix=f"check the path ({error.strerror or error})",
+            file=path,
         ) from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        raise CorridorInputError(
+            f"cannot read the {kind} as text: byte 0x{data[error.start]:02x} is not UTF-8 "
+            "(a binary file, a spreadsheet or another encoding?)",
+            value=f"0x{data[error.start]:02x}",
+            fix="save it as a CSV text file in UTF-8 (in a spreadsheet: Save as, CSV UTF-8)",
+            file=path,
+            line=line,
+        ) from None
+    if "\0" in text:
+        raise CorridorInputError(
+            f"cannot read the {kind} as text: it holds NUL bytes (a binary file or UTF-16 text?)",
+            value="0x00",
+            fix="save it as a CSV text file in UTF-8 (in a spreadsheet: Save as, CSV UTF-8)",
+            file=path,
+            line=text.count("\n", 0, text.index("\0")) + 1,
+        )
+    return text
+
+
+def _rows(path: Path, kind: str = "curve file") -> _Table:
+    """Return the header, the data rows with their line numbers, and ``# key: value`` comments."""
+    text = _text(path, kind)
     header: list[str] | None = None
+    header_line = 1
     rows: list[tuple[int, list[str]]] = []
     meta: dict[str, str] = {}
-    for number, row in enumerate(csv.reader(text.splitlines()), start=1):
-        if not row or not "".join(row).strip():
-            continue
-        if row[0].lstrip().startswith("#"):
-            comment = ",".join(row).lstrip()[1:]
-            if ":" in comment:
-                key, value = comment.split(":", 1)
-                meta[key.strip().lower()] = value.strip()
-            continue
-        cells = [cell.strip() for cell in row]
-        if header is None:
-            header = cells
-        else:
-            rows.append((number, cells))
+    comments: list[tuple[int, str]] = []
+    lines = text.splitlines()
+    try:
+        for number, row in enumerate(csv.reader(lines), start=1):
+            if not row or not "".join(row).strip():
+                continue
+            if row[0].lstrip().startswith("#"):
+                comment = ",".join(row).lstrip()[1:]
+                comments.append((number, lines[number - 1].lstrip()))
+                if ":" in comment:
+                    key, value = comment.split(":", 1)
+                    meta[key.strip().lower()] = value.strip()
+                continue
+            cells = [cell.strip() for cell in row]
+            if header is None:
+                header, header_line = cells, number
+            else:
+                rows.append((number, cells))
+    except csv.Error as error:
+        raise CorridorInputError(
+            f"not a readable CSV {kind}: {error}",
+            value=str(path),
+            fix="write plain comma-separated values, one point per line",
+            file=path,
+        ) from None
     if header is None:
         raise CorridorInputError(
             "the file has no header line",
@@ -195,7 +248,19 @@ def _rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]], dict[str,
             fix="start with deflection_mm,force_kN or vehicle,load_case,deflection_mm,force_kN",
             file=path,
         )
-    return header, rows, meta
+    return _Table(header, header_line, rows, meta, comments)
+
+
+def _require_rows(table: _Table, path: Path, fix: str) -> None:
+    """Raise when the file has a header but no data rows."""
+    if not table.rows:
+        raise CorridorInputError(
+            "the file has a header but no data rows",
+            value=",".join(table.header),
+            fix=fix,
+            file=path,
+            line=table.header_line,
+        )
 
 
 def _columns(header: list[str], needed: Sequence[str], path: Path, line: int) -> dict[str, int]:
@@ -211,13 +276,6 @@ def _columns(header: list[str], needed: Sequence[str], path: Path, line: int) ->
     return {name: header.index(name) for name in needed}
 
 
-def _header_line(path: Path) -> int:
-    for number, text in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), start=1):
-        if text.strip() and not text.lstrip().startswith("#"):
-            return number
-    return 1
-
-
 def _cell(cells: list[str], index: int, column: str, path: Path, line: int) -> str:
     if index >= len(cells):
         raise CorridorInputError(
@@ -230,17 +288,40 @@ def _cell(cells: list[str], index: int, column: str, path: Path, line: int) -> s
     return cells[index]
 
 
+_CURVE_ROWS_FIX = (
+    "add the points below the header, one 'deflection_mm,force_kN' row each, loading then unloading "
+    "(at least 3 points)"
+)
+_TABLE_ROWS_FIX = (
+    "add the points below the header, one 'vehicle,load_case,deflection_mm,force_kN' row each "
+    "(at least 3 points per vehicle and load case)"
+)
+
+
 def read_curve_csv(
-    path: str | Path, vehicle: str | None = None, load_case: str | None = None
+    path: str | os.PathLike[str], vehicle: str | None = None, load_case: str | None = None
 ) -> ForceDeflectionCurve:
     """Read one vehicle's curve at one load case from a ``deflection_mm,force_kN`` CSV file.
 
     ``vehicle`` and ``load_case`` override the file's ``# vehicle:`` / ``# load_case:`` comments and its
     name ``<vehicle>_<load_case>.csv``.
+
+    Raises
+    ------
+    CorridorInputError
+        On a missing, unreadable or binary file, a missing column, a header without data rows, and on
+        any invalid cell or curve (naming the file and the line).
     """
     path = Path(path)
-    header, rows, meta = _rows(path)
-    columns = _columns(header, ("deflection_mm", "force_kN"), path, _header_line(path))
+    return _curve_from_table(path, _rows(path), vehicle, load_case)
+
+
+def _curve_from_table(
+    path: Path, table: _Table, vehicle: str | None, load_case: str | None
+) -> ForceDeflectionCurve:
+    columns = _columns(table.header, ("deflection_mm", "force_kN"), path, table.header_line)
+    _require_rows(table, path, _CURVE_ROWS_FIX)
+    rows, meta = table.rows, table.meta
     load_case = load_case or meta.get("load_case")
     vehicle = vehicle or meta.get("vehicle")
     if load_case is None:
@@ -270,15 +351,25 @@ def read_curve_csv(
     )
 
 
-def read_curves_table(path: str | Path) -> list[ForceDeflectionCurve]:
-    """Read every curve of a long ``vehicle,load_case,deflection_mm,force_kN`` table, in file order."""
+def read_curves_table(path: str | os.PathLike[str]) -> list[ForceDeflectionCurve]:
+    """Read every curve of a long ``vehicle,load_case,deflection_mm,force_kN`` table, in file order.
+
+    Raises
+    ------
+    CorridorInputError
+        As :func:`read_curve_csv`, and on an unknown load case or a vehicle whose rows are split.
+    """
     path = Path(path)
-    header, rows, _ = _rows(path)
+    return _curves_from_table(path, _rows(path))
+
+
+def _curves_from_table(path: Path, table: _Table) -> list[ForceDeflectionCurve]:
     needed = ("vehicle", "load_case", "deflection_mm", "force_kN")
-    columns = _columns(header, needed, path, _header_line(path))
+    columns = _columns(table.header, needed, path, table.header_line)
+    _require_rows(table, path, _TABLE_ROWS_FIX)
     groups: dict[tuple[str, str], list[tuple[int, float, float]]] = {}
     last: tuple[str, str] | None = None
-    for number, cells in rows:
+    for number, cells in table.rows:
         key = (
             _cell(cells, columns["vehicle"], "vehicle", path, number),
             _cell(cells, columns["load_case"], "load_case", path, number),
@@ -324,20 +415,45 @@ def read_curves_table(path: str | Path) -> list[ForceDeflectionCurve]:
     return curves
 
 
-def read_curves(paths: Iterable[str | Path]) -> list[ForceDeflectionCurve]:
+def read_curves(
+    paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
+) -> list[ForceDeflectionCurve]:
     """Read curves from files of either layout; a vehicle may appear once per load case.
+
+    Parameters
+    ----------
+    paths
+        One curve file (``str`` or path-like) or several. A file whose header has a ``vehicle`` column is
+        read as a long table (:func:`read_curves_table`), any other as one curve (:func:`read_curve_csv`).
+
+    Returns
+    -------
+    list of ForceDeflectionCurve
+        The curves in file order.
 
     Raises
     ------
     CorridorInputError
-        On any invalid file, cell or curve, and on a vehicle given twice for one load case.
+        On any invalid file, cell or curve, on a vehicle given twice for one load case, and when no file is
+        given.
     """
+    if isinstance(paths, str | os.PathLike):
+        paths = [paths]
     curves: list[ForceDeflectionCurve] = []
     seen: dict[tuple[str, str], ForceDeflectionCurve] = {}
-    for path in paths:
-        path = Path(path)
-        header, _, _ = _rows(path)
-        found = read_curves_table(path) if "vehicle" in header else [read_curve_csv(path)]
+    for item in paths:
+        if not isinstance(item, str | os.PathLike):
+            raise CorridorInputError(
+                "a curve file must be given by its path",
+                value=item,
+                fix="pass a path (str or pathlib.Path) or a list of paths",
+            )
+        path = Path(item)
+        table = _rows(path)
+        if "vehicle" in table.header:
+            found = _curves_from_table(path, table)
+        else:
+            found = [_curve_from_table(path, table, None, None)]
         for curve in found:
             key = (curve.vehicle, curve.load_case)
             if key in seen:

@@ -34,7 +34,7 @@ import numpy as np
 
 from pedcert.corridors.corridor import Corridor
 from pedcert.corridors.errors import CorridorInputError, FitError
-from pedcert.corridors.fit_result import CORRIDOR_TOLERANCE, FitResult, evaluate_fit
+from pedcert.corridors.fit_result import CORRIDOR_TOLERANCE, FitResult, check_corridor, evaluate_fit
 from pedcert.corridors.impactor import Impactor
 from pedcert.corridors.layer_model import (
     DEFAULT_IMPACTOR,
@@ -56,6 +56,7 @@ from pedcert.corridors.prefit import prefit
 __all__ = [
     "BOUNDS",
     "FREE_PARAMETERS",
+    "MAX_RESTARTS",
     "FitProblem",
     "FitResult",
     "evaluate_fit",
@@ -76,6 +77,8 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "absorption": (0.5, 0.995),
 }
 _LOG = ("t1", "t2", "t3", "thickness")
+#: Largest number of deterministic restarts of :func:`fit_region` (strains down, up, the template set).
+MAX_RESTARTS = 3
 #: Smallest allowed E2 - E1 [-].
 MIN_STRAIN_GAP = 0.02
 #: Weight of a light pull of the variables towards the pre-fit: it fixes the directions the data do not
@@ -346,6 +349,12 @@ def fit_region(
         selected = list(corridors)
     if not selected:
         raise CorridorInputError("no corridors to fit", value=[], fix="pass at least one corridor")
+    for corridor in selected:
+        check_corridor(corridor)
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or not 0 <= restarts <= MAX_RESTARTS:
+        raise CorridorInputError(
+            "restarts out of range", value=restarts, fix=f"pass 0 to {MAX_RESTARTS} restarts (default 2)"
+        )
     template = template or published_parameters(region)
     if template.region != region:
         template = replace(template, region=region)

@@ -10,6 +10,8 @@ is :func:`pedcert.corridors.fit.fit_region`.
 from __future__ import annotations
 
 import json
+import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,9 +23,10 @@ from pedcert.corridors.corridor import Corridor
 from pedcert.corridors.errors import CorridorInputError
 from pedcert.corridors.impactor import Impactor
 from pedcert.corridors.layer_model import DEFAULT_IMPACTOR, layer_force
+from pedcert.corridors.outputs import writing
 from pedcert.corridors.parameters import PARAMETER_UNITS, FoamParameters
 
-__all__ = ["CORRIDOR_TOLERANCE", "FitResult", "LoadCaseFit", "evaluate_fit", "load_fit"]
+__all__ = ["CORRIDOR_TOLERANCE", "FitResult", "LoadCaseFit", "check_corridor", "evaluate_fit", "load_fit"]
 
 #: Largest excess over the corridor [-] (scaled by the load case's median peak force) of a solution that
 #: counts as inside it (the tolerance of :func:`evaluate_fit`'s inside fraction).
@@ -60,8 +63,10 @@ class LoadCaseFit:
 
     @property
     def rms_relative(self) -> float:
-        """RMS error relative to the median's peak force [-]."""
-        return self.rms_error / self.peak_median_force
+        """RMS error relative to the median's peak force [-] (0 or infinity when that force is not > 0)."""
+        if self.peak_median_force > 0.0:
+            return self.rms_error / self.peak_median_force
+        return 0.0 if self.rms_error == 0.0 else math.inf
 
 
 @dataclass(frozen=True)
@@ -185,44 +190,117 @@ class FitResult:
             "starts": self.starts,
         }
 
-    def save_json(self, path: str | Path) -> Path:
-        """Write the result as JSON, atomically, and return the path."""
-        return write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
+    def save_json(self, path: str | os.PathLike[str]) -> Path:
+        """Write the result as JSON, atomically, and return the path.
+
+        Raises
+        ------
+        OutputError
+            When the file cannot be written (nothing is left behind).
+        """
+        text = json.dumps(self.to_dict(), indent=2) + "\n"
+        with writing(path, "fit result JSON"):
+            return write_text(path, text)
 
 
-def load_fit(path: str | Path) -> FitResult:
-    """Read a :class:`FitResult` written by :meth:`FitResult.save_json`."""
+_NUMBERS = ("rms_error_N", "max_error_N", "inside_fraction", "worst_violation_N", "wall_time_s", "objective")
+_CASE_NUMBERS = ("rms_error", "max_error", "peak_median_force", "inside_fraction", "worst_violation")
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _fit_from_dict(data: object) -> FitResult:
+    """Build a FitResult from the JSON of :meth:`FitResult.to_dict`; ValueError/KeyError/TypeError if not."""
+    if not isinstance(data, dict) or data.get("format") != "pedcert.corridors.FitResult/1":
+        raise ValueError("no 'format': 'pedcert.corridors.FitResult/1' entry")
+    bad = [key for key in _NUMBERS if not _is_number(data[key])]
+    bad += [key for key in ("iterations", "starts") if not isinstance(data[key], int) or data[key] < 0]
+    bad += [key for key in ("region", "status") if not isinstance(data[key], str)]
+    bad += [key for key in ("success",) if not isinstance(data[key], bool)]
+    if not isinstance(data["parameters_si"], dict):
+        bad.append("parameters_si")
+    if not isinstance(data["load_cases"], list) or not data["load_cases"]:
+        bad.append("load_cases")
+    if bad:
+        raise TypeError(f"wrong type of {', '.join(bad)}")
+    cases = []
+    for case in data["load_cases"]:
+        if not isinstance(case, dict):
+            raise TypeError("a load case is not an object")
+        fields = {k: v for k, v in case.items() if k != "rms_relative"}
+        wrong = [key for key in _CASE_NUMBERS if not _is_number(fields.get(key))]
+        if wrong or not isinstance(fields.get("load_case"), str) or not isinstance(fields.get("points"), int):
+            raise TypeError(f"wrong type of load case entries {', '.join(wrong) or 'load_case, points'}")
+        cases.append(LoadCaseFit(**fields))
+    return FitResult(
+        region=data["region"],
+        parameters=FoamParameters(**data["parameters_si"]),
+        load_cases=tuple(cases),
+        rms_error=data["rms_error_N"],
+        max_error=data["max_error_N"],
+        inside_fraction=data["inside_fraction"],
+        worst_violation=data["worst_violation_N"],
+        status=data["status"],
+        success=data["success"],
+        iterations=data["iterations"],
+        wall_time=data["wall_time_s"],
+        objective=data["objective"],
+        starts=data["starts"],
+    )
+
+
+def load_fit(path: str | os.PathLike[str]) -> FitResult:
+    """Read a :class:`FitResult` written by :meth:`FitResult.save_json`.
+
+    Raises
+    ------
+    CorridorInputError
+        On a missing, unreadable or non-UTF-8 file and on anything but the JSON of
+        :meth:`FitResult.to_dict` (an entry missing or of the wrong type, invalid parameters).
+    """
     path = Path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        if data.get("format") != "pedcert.corridors.FitResult/1":
-            raise KeyError("format")
-        cases = tuple(
-            LoadCaseFit(**{k: v for k, v in case.items() if k != "rms_relative"})
-            for case in data["load_cases"]
-        )
-        return FitResult(
-            region=data["region"],
-            parameters=FoamParameters(**data["parameters_si"]),
-            load_cases=cases,
-            rms_error=data["rms_error_N"],
-            max_error=data["max_error_N"],
-            inside_fraction=data["inside_fraction"],
-            worst_violation=data["worst_violation_N"],
-            status=data["status"],
-            success=data["success"],
-            iterations=data["iterations"],
-            wall_time=data["wall_time_s"],
-            objective=data["objective"],
-            starts=data["starts"],
-        )
-    except (OSError, ValueError, KeyError, TypeError) as error:
+        return _fit_from_dict(json.loads(path.read_text(encoding="utf-8")))
+    except CorridorInputError as error:
+        raise CorridorInputError(
+            "not a valid pedcert fit file",
+            value=str(error),
+            fix="write it with 'pedcert corridors fit ... -o fit.json' or FitResult.save_json()",
+            file=path,
+        ) from None
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as error:
         raise CorridorInputError(
             "not a readable pedcert fit file",
             value=f"{type(error).__name__}: {error}",
             fix="write it with 'pedcert corridors fit ... -o fit.json' or FitResult.save_json()",
             file=path,
         ) from None
+
+
+def check_corridor(corridor: Corridor) -> None:
+    """Raise a CorridorInputError when a parameter set cannot be fitted to or measured against ``corridor``.
+
+    The loading branch needs at least 2 grid points, a positive deflection and a positive median force
+    (errors are relative to the median peak force, so an all-zero corridor has nothing to fit).
+    """
+    load = corridor.loading
+    if load.deflection.size < 2 or not float(load.deflection.max(initial=0.0)) > 0.0:
+        raise CorridorInputError(
+            f"the {corridor.load_case} corridor has fewer than 2 loading points or no positive deflection",
+            value=(load.deflection * 1e3).tolist()[:5],
+            fix="build it again from the curves ('pedcert corridors build') with a smaller --step-mm",
+        )
+    if not float(load.median.max(initial=0.0)) > 0.0:
+        raise CorridorInputError(
+            f"the {corridor.load_case} corridor's median force is zero at all {load.deflection.size} "
+            f"loading points ({load.deflection[0] * 1e3:g} to {load.deflection[-1] * 1e3:g} mm): "
+            "there is nothing to fit",
+            value=f"peak median force {float(load.median.max(initial=0.0)) * 1e-3:g} kN",
+            fix="check the force_kN column of the curves (forces in kN, most of them positive), or leave "
+            "this load case out (--load-cases)",
+        )
 
 
 def _points(corridor: Corridor) -> tuple[np.ndarray, ...]:
@@ -245,6 +323,7 @@ def evaluate_fit(
     """Return the per load case quality of ``params`` against ``corridors`` (end stop included)."""
     out = []
     for corridor in corridors:
+        check_corridor(corridor)
         d, d_max, median, lower, upper = _points(corridor)
         force = np.atleast_1d(layer_force(params, d, d_max, impactor))
         error = force - median

@@ -5,6 +5,7 @@ Units at the edge: deflection in mm, force in kN. Figures are written atomically
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -13,11 +14,13 @@ import numpy as np
 from pedcert.atomic import atomic_path
 from pedcert.corridors.corridor import Corridor
 from pedcert.corridors.curves import ForceDeflectionCurve
+from pedcert.corridors.errors import CorridorInputError
 from pedcert.corridors.fit_result import FitResult
 from pedcert.corridors.layer_model import DEFAULT_IMPACTOR, layer_force
+from pedcert.corridors.outputs import writing
 from pedcert.corridors.parameters import region_of_load_case
 
-__all__ = ["plot_corridors", "save_figure"]
+__all__ = ["figure_format", "plot_corridors", "save_figure"]
 
 
 def _axes_grid(count: int):
@@ -95,12 +98,44 @@ def plot_corridors(
     return figure
 
 
-def save_figure(figure, path: str | Path, dpi: int = 120) -> Path:
-    """Save ``figure`` to ``path`` atomically (format from the suffix), close it, return the path."""
+def figure_format(path: str | os.PathLike[str]) -> str:
+    """Return the image format of ``path`` from its suffix (``png`` without one), checked against matplotlib.
+
+    Raises
+    ------
+    CorridorInputError
+        When matplotlib cannot write that format.
+    """
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    suffix = Path(path).suffix.lstrip(".").lower()
+    supported = FigureCanvasBase.get_supported_filetypes()
+    if suffix and suffix not in supported:
+        raise CorridorInputError(
+            f"cannot write a figure as .{suffix}",
+            value=os.fspath(path),
+            fix=f"end the file name with one of .{', .'.join(sorted(supported))} (e.g. corridors.png)",
+        )
+    return suffix or "png"
+
+
+def save_figure(figure, path: str | os.PathLike[str], dpi: int = 120) -> Path:
+    """Save ``figure`` to ``path`` atomically (format from the suffix), close it, return the path.
+
+    Raises
+    ------
+    CorridorInputError
+        When the suffix names a format matplotlib cannot write.
+    OutputError
+        When the file cannot be written (nothing is left behind).
+    """
     import matplotlib.pyplot as plt
 
     target = Path(path)
-    with atomic_path(target) as tmp:
-        figure.savefig(tmp, dpi=dpi, format=target.suffix.lstrip(".") or "png")
-    plt.close(figure)
+    try:
+        image_format = figure_format(target)
+        with writing(target, "figure"), atomic_path(target) as tmp:
+            figure.savefig(tmp, dpi=dpi, format=image_format)
+    finally:
+        plt.close(figure)
     return target

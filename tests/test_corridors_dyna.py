@@ -7,7 +7,15 @@ import pytest
 from ansys.dyna.core import Deck
 
 from pedcert.corridors import published_parameters
-from pedcert.corridors.dyna import LOADING_RATES, loading_curve, unloading_curve, write_deck
+from pedcert.corridors.dyna import (
+    LOADING_RATES,
+    MIN_STRESS_GPA,
+    UNLOADING_RATE,
+    deck_curve,
+    loading_curve,
+    unloading_curve,
+    write_deck,
+)
 
 
 def test_deck_reads_back_with_the_same_values(tmp_path):
@@ -26,15 +34,26 @@ def test_deck_reads_back_with_the_same_values(tmp_path):
     assert first.tbid == 300 and first.riuld == 1.0
     tables = by_type["DefineTable"]
     assert [t.tbid for t in tables] == [300, 400]
-    assert list(tables[0].points) == pytest.approx([0.0, *LOADING_RATES])
+    assert list(tables[0].points) == pytest.approx([UNLOADING_RATE, *LOADING_RATES])
     curves = {c.lcid: c.curves for c in by_type["DefineCurve"]}
     assert sorted(curves) == [301, 302, 303, 401, 402, 403]
     strain, stress = loading_curve(bumper)
     for lcid in (302, 303):  # the two equal loading curves
         np.testing.assert_allclose(curves[lcid]["a1"], strain, rtol=1e-6, err_msg="strain [-]")
-        np.testing.assert_allclose(curves[lcid]["o1"], stress * 1e-9, rtol=1e-5, err_msg="stress [GPa]")
-    _, u_stress = unloading_curve(bumper)
-    np.testing.assert_allclose(curves[301]["o1"], u_stress * 1e-9, rtol=1e-5, atol=1e-15)
+        np.testing.assert_allclose(
+            curves[lcid]["o1"], np.maximum(stress * 1e-9, MIN_STRESS_GPA), rtol=1e-5, err_msg="stress [GPa]"
+        )
+    u_strain, u_stress = deck_curve(*unloading_curve(bumper))
+    np.testing.assert_allclose(curves[301]["a1"], u_strain, rtol=1e-6)
+    np.testing.assert_allclose(curves[301]["o1"], u_stress, rtol=1e-5)
+    # Away from the floor, the deck's unloading curve is the law itself.
+    exact_strain, exact_stress = unloading_curve(bumper)
+    above = exact_stress * 1e-9 > 10 * MIN_STRESS_GPA
+    np.testing.assert_allclose(
+        np.interp(exact_strain[above], curves[301]["a1"], curves[301]["o1"]),
+        exact_stress[above] * 1e-9,
+        rtol=1e-6,
+    )
     # Stress at E2 in GPa: T1 E1 + T2 (E2 - E1), from the published GPa values.
     at_e2 = np.interp(bumper.e2, curves[302]["a1"], curves[302]["o1"])
     assert at_e2 == pytest.approx(6.337e-5 * 0.2999 + 7.743e-5 * (0.8497 - 0.2999), rel=1e-4)
