@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
+from importlib.resources import files
 
+from pedcert.atomic import write_bytes
 from pedcert.corridors.corridor import (
     DEFAULT_STEP,
     Corridor,
@@ -12,10 +14,10 @@ from pedcert.corridors.corridor import (
     read_corridors_csv,
     write_corridors_csv,
 )
-from pedcert.corridors.curves import SYNTHETIC_NOTE, ForceDeflectionCurve, read_curves
+from pedcert.corridors.curves import SYNTHETIC_NOTE, ForceDeflectionCurve, demo_fleet_curves, read_curves
 from pedcert.corridors.errors import CorridorInputError
 from pedcert.corridors.fit import MAX_RESTARTS, fit_region
-from pedcert.corridors.outputs import check_distinct, check_output_path
+from pedcert.corridors.outputs import check_distinct, check_output_path, writing
 from pedcert.corridors.parameters import LOAD_CASES, REGIONS
 
 __all__ = ["register"]
@@ -116,6 +118,20 @@ def _build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demo_fleet(args: argparse.Namespace) -> int:
+    check_output_path(args.output, "demo fleet CSV (-o)", "fleet.csv")
+    source = files("pedcert.corridors").joinpath("data", "demo_fleet.csv").read_bytes()
+    with writing(args.output, "the demo fleet CSV"):
+        write_bytes(args.output, source)
+    curves = demo_fleet_curves()
+    vehicles = sorted({c.vehicle for c in curves})
+    print(
+        f"wrote {args.output}: the SYNTHETIC demo fleet, {len(curves)} curves of {len(vehicles)} made-up "
+        "vehicles (vehicle,load_case,deflection_mm,force_kN); the format your own fleet file takes"
+    )
+    return 0
+
+
 def _fit(args: argparse.Namespace) -> int:
     if bool(args.curves) == bool(args.corridors):
         raise CorridorInputError(
@@ -184,7 +200,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``pedcert corridors build`` and ``pedcert corridors fit``."""
+    """Add ``pedcert corridors build``, ``fit`` and ``demo-fleet``."""
     parser = subparsers.add_parser(
         "corridors",
         help="stiffness corridors from impactor curves and the GV foam fit (LS-DYNA export)",
@@ -233,3 +249,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fit.add_argument("--dyna", metavar="K", help="write *MAT_FU_CHANG_FOAM and curves (kg, mm, ms, GPa)")
     _common(fit)
     fit.set_defaults(handler=_fit)
+    fleet = nested.add_parser(
+        "demo-fleet",
+        help="write the embedded SYNTHETIC demo fleet as a curve table to start from (mm, kN)",
+        description="Write the synthetic demo fleet that pedcert demo uses (made-up vehicles around the "
+        "published GV parameters, corridors/data/make_demo_fleet.py) as one long table "
+        "vehicle,load_case,deflection_mm,force_kN: the format of your own fleet file.",
+    )
+    fleet.add_argument("-o", "--output", default="fleet.csv", help="curve table CSV (default: fleet.csv)")
+    fleet.set_defaults(handler=_demo_fleet)

@@ -56,6 +56,7 @@ from pedcert.posture.targets import (
     posture_table,
     posture_targets,
     read_targets_csv,
+    targets_csv_text,
 )
 
 __all__ = ["PLOT_FORMATS", "TOLERANCE_DEG_MAX", "TOLERANCE_MM_MAX", "register"]
@@ -123,6 +124,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--landmarks-csv", type=Path, metavar="CSV", help="landmark target list [mm] (one row)"
+    )
+    parser.add_argument(
+        "--write-targets",
+        type=Path,
+        metavar="CSV",
+        help="write the selected rows as a targets table to edit (mm, deg) and stop, for --targets",
     )
     parser.add_argument(
         "--plot",
@@ -384,6 +391,12 @@ def _write_folder(outputs: _Outputs, results: list[PostureResult]) -> None:
 # --- the command -------------------------------------------------------------------------------------------
 def _run(args: argparse.Namespace) -> int:
     _check_options(args)
+    if args.write_targets is not None:
+        rows = _rows(args)
+        _checked_file("--write-targets", args.write_targets)
+        write_text(args.write_targets, targets_csv_text(rows))
+        print(f"wrote {args.write_targets}: {len(rows)} row(s) to edit, then: pedcert posture --targets FILE")
+        return 0
     fixed = _fixed_scales(args)
     options = SolverOptions(tolerance_mm=args.tolerance_mm, tolerance_deg=args.tolerance_deg)
     rows = _rows(args)

@@ -11,7 +11,7 @@ import csv
 import math
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
@@ -28,6 +28,7 @@ __all__ = [
     "posture_table",
     "posture_targets",
     "read_targets_csv",
+    "targets_csv_text",
 ]
 
 #: Every target column of the posture table, in the table's order.
@@ -324,6 +325,27 @@ def posture_targets(model: str = "THUMS", posture_id: int = 3) -> PostureTargets
         f"posture {posture_id!r} is not in the table for {rows[0].model}; available ids are "
         f"{min(ids)} to {max(ids)}"  # type: ignore[type-var]
     )
+
+
+def targets_csv_text(rows: Sequence[PostureTargets]) -> str:
+    """Write rows as a targets table in the layout of the embedded one (``read_targets_csv`` reads it back).
+
+    Columns ``model,posture`` then the targets in the embedded table's order (lengths mm, angles deg), with
+    the embedded table's comment lines on units and frame; a target a row leaves free is an empty cell.
+    """
+    names = [n for n in TARGET_COLUMNS if any(n in row.values for row in rows)]
+    lines = [
+        "# Pedestrian posture targets in the layout of pedcert's posture table (postures.csv).",
+        "# Lengths in mm, angles in degrees. Coordinates are the pedestrian's own: x anterior, z up.",
+        "# Edit the values, then: pedcert posture --targets THIS_FILE",
+        ",".join(["model", "posture", *names]),
+    ]
+    for row in rows:
+        values = row.edge_values()
+        cells = [f"{values[n]:.6g}" if n in values else "" for n in names]
+        number = "" if row.posture_id is None else str(row.posture_id)
+        lines.append(",".join([row.model, number, *cells]))
+    return "\n".join(lines) + "\n"
 
 
 def read_targets_csv(path: str | os.PathLike[str], require_all: bool = True) -> tuple[PostureTargets, ...]:

@@ -106,3 +106,15 @@ def test_the_synthetic_label_travels_from_the_fleet_to_corridors_and_plot_titles
     own = tmp_path / "own.csv"
     own.write_text("# my fleet\nvehicle,load_case,deflection_mm,force_kN\n")
     assert not corridors_cli._synthetic([str(own)])
+
+
+def test_demo_fleet_export_is_the_embedded_fleet_and_builds_the_same_corridors(tmp_path, capsys):
+    out = tmp_path / "fleet.csv"
+    assert cli.main(["corridors", "demo-fleet", "-o", str(out)]) == 0
+    assert "SYNTHETIC demo fleet, 88 curves of 11 made-up vehicles" in capsys.readouterr().out
+    assert out.read_bytes() == files("pedcert.corridors").joinpath("data", "demo_fleet.csv").read_bytes()
+    assert cli.main(["corridors", "build", str(out), "-o", str(tmp_path / "c.csv")]) == 0
+    exported = read_corridors_csv(tmp_path / "c.csv")
+    assert cli.main(["corridors", "build", FLEET, "-o", str(tmp_path / "e.csv")]) == 0
+    embedded = read_corridors_csv(tmp_path / "e.csv")
+    assert set(exported) == set(embedded) and len(exported) == 8

@@ -81,3 +81,17 @@ def test_all_rows_print_worst_residuals(capsys, tmp_path):
         "GHBMC_03.json",
         "manifest.json",
     ]  # a folder pedcert wrote is replaced as a whole: no stale THUMS rows beside the new ones
+
+
+def test_write_targets_gives_a_table_that_reads_back_as_the_same_rows(tmp_path, capsys):
+    from pedcert.posture import posture_table, posture_targets, read_targets_csv
+
+    one, every = tmp_path / "one.csv", tmp_path / "all.csv"
+    assert main(["posture", "--posture", "GHBMC:2", "--write-targets", str(one)]) == 0
+    assert main(["posture", "--all", "--write-targets", str(every)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    (row,) = read_targets_csv(one)
+    reference = posture_targets("GHBMC", 2)
+    assert (row.model, row.posture_id) == ("GHBMC", 2)
+    assert row.edge_values() == pytest.approx(reference.edge_values())
+    assert [r.label for r in read_targets_csv(every)] == [r.label for r in posture_table()]
