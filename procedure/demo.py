@@ -8,13 +8,22 @@ records its figures, and returns a one-line summary.
    cases -> ``corridors.csv``, ``fit_<region>.json``, ``corridors_fit.png``, ``gv_foam.k`` (LS-DYNA);
 2. ``posture``: THUMS posture 3 by inverse kinematics -> ``posture.json``, ``posture_landmarks.csv``,
    ``posture.png``;
-3. ``impact``: FC at 40 km/h on that posture -> ``impact_FC_40kmh/`` (run folder and plots);
-4. ``report``: the load-case matrix (4 vehicles x 30/40/50 km/h) -> ``matrix/`` and ``report.html``.
+3. ``impact``: FC at 40 km/h on that posture -> ``impact_FC_40kmh/`` (run folder and plots),
+   ``impact_FC_40kmh_filtered.png`` (CFC-filtered forces and head acceleration) and
+   ``impact_FC_40kmh_energy.png``;
+4. ``report``: the load-case matrix (4 vehicles x 30/40/50 km/h) -> ``matrix/``, ``hct_vs_speed.png`` (with
+   the full-FE reference and its tolerance band), ``provenance.json`` and ``report.html``.
+
+The report is meant to be signed: it states its provenance (version, git revision, command, inputs with their
+SHA-256, settings, calibration), its assumptions and limits, the FC reference check with its band and
+pass/fail, the single run's figures, energy account and warnings, and which outputs depend on the time step
+or on filtering (:mod:`pedcert.procedure.report_blocks`, :mod:`pedcert.procedure.provenance`).
 """
 
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import time
 import warnings
@@ -24,6 +33,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
+from pedcert.atomic import write_text
 from pedcert.corridors import (
     REGION_LOAD_CASES,
     REGIONS,
@@ -38,23 +48,66 @@ from pedcert.corridors import (
 )
 from pedcert.corridors.dyna import write_deck
 from pedcert.corridors.plots import plot_corridors, save_figure
+from pedcert.errors import PedcertError
 from pedcert.impact import (
     CATEGORIES,
+    DEFAULT_DT,
+    OUTPUT_DT,
     GenericVehicle,
     HeadImpactWarning,
     ImpactResult,
-    reference_hct,
     simulate,
 )
 from pedcert.impact.cli import write_run_outputs
+from pedcert.impact.filters import CFC_CONTACT_FORCE, CFC_HEAD_ACCELERATION, filters_available
+from pedcert.impact.isomme import INSTALL_LINE
+from pedcert.impact.plots import plot_energy, plot_filtered_signals
+from pedcert.impact.result import read_summary
 from pedcert.posture import PostureResult, posture_targets, solve_posture
 from pedcert.posture.plot import plot_posture
-from pedcert.procedure.cases import CaseSettings, PostureSpec
+from pedcert.procedure.acceptance import (
+    ENERGY_ERROR_LIMIT,
+    HCT_TOLERANCE_BAND,
+    ReferenceCheck,
+    ToleranceBand,
+    check_against_reference,
+    reference_hct_ms,
+)
+from pedcert.procedure.cases import CASE_COLUMNS, CaseSettings, PostureSpec
 from pedcert.procedure.matrix import SPEEDS_KMH, MatrixResult, run_matrix
-from pedcert.procedure.report import Block, Image, Section, Table, Text, write_report
+from pedcert.procedure.plots import plot_hct_vs_speed
+from pedcert.procedure.provenance import Provenance, collect_provenance
+from pedcert.procedure.report import Block, Bullets, Image, Section, Table, Text, write_report
+from pedcert.procedure.report_blocks import (
+    LSDYNA_UNITS_NOTE,
+    assumptions,
+    energy_table,
+    energy_verdict,
+    fit_notes,
+    fit_parameter_table,
+    fit_quality_table,
+    peak_force_table,
+    posture_table,
+    reference_table,
+    run_numbers_table,
+)
 from pedcert.procedure.sweep import ExecutionSettings
 
-__all__ = ["DEMO_PLAN", "DemoContext", "DemoSettings", "DemoStep", "run_demo"]
+__all__ = ["DEMO_PLAN", "REPORT_SECTIONS", "DemoContext", "DemoSettings", "DemoStep", "run_demo"]
+
+#: Titles of the report's sections, in order (every report has all of them; a step that did not run says so).
+REPORT_SECTIONS: tuple[str, ...] = (
+    "Summary",
+    "Provenance",
+    "Assumptions and limits",
+    "Stiffness corridors and GV foam fit",
+    "Posture",
+    "Load-case matrix",
+    "Single run: FC at 40 km/h",
+    "Warnings and failures",
+)
+#: Units of the report, one per quantity.
+UNITS = "time ms, length mm, speed km/h, force kN, acceleration g, energy J, foam stiffness kPa"
 
 
 @dataclass(frozen=True)
@@ -71,6 +124,9 @@ class DemoSettings:
         Case settings of the matrix (None: procedure section 4 defaults, full 250 ms runs).
     execution : ExecutionSettings
         Where the matrix cases run (default: a local pool on all cores, no progress bar).
+    hct_band : ToleranceBand
+        Band of the HCT around the full-FE reference that passes (default
+        :data:`~pedcert.procedure.acceptance.HCT_TOLERANCE_BAND`, -7 % / +3.5 %, a project assumption).
     """
 
     vehicles: tuple[str, ...] = CATEGORIES
@@ -79,6 +135,7 @@ class DemoSettings:
     execution: ExecutionSettings = field(
         default_factory=lambda: ExecutionSettings(workers=os.cpu_count(), progress=False)
     )
+    hct_band: ToleranceBand = HCT_TOLERANCE_BAND
 
 
 @dataclass
@@ -93,6 +150,12 @@ class DemoContext:
         The demo's output folder.
     settings : DemoSettings
         What the demo runs.
+    command : str | None
+        The command that runs the demo, recorded in the report's provenance (None: the process's command
+        line when it is the ``pedcert`` command, else "Python API").
+    user_files : dict[str, pathlib.Path]
+        The user's own input files (label -> path) to fingerprint in the provenance beside the package data
+        (the matrix's vehicle file is added by itself).
     foam_fits : dict[str, FitResult]
         Corridors step: the fit of every region with load cases.
     foam_parameters : dict[str, FoamParameters]
@@ -101,8 +164,12 @@ class DemoContext:
         Posture step: the solved posture.
     impact_run : ImpactResult | None
         Impact step: the FC 40 km/h run.
+    filtered : bool
+        Impact step: whether the CFC-filtered plots could be drawn (pyisomme installed).
     matrix : MatrixResult | None
         Report step: the load-case matrix.
+    provenance : Provenance | None
+        Report step: the provenance written into the report and ``provenance.json``.
     figures : dict[str, list[tuple[pathlib.Path, str]]]
         Per step, the PNGs it wrote with their captions, for the report.
     skipped : list[str]
@@ -112,11 +179,15 @@ class DemoContext:
 
     out_dir: Path
     settings: DemoSettings = field(default_factory=DemoSettings)
+    command: str | None = None
+    user_files: dict[str, Path] = field(default_factory=dict)
     foam_fits: dict[str, FitResult] = field(default_factory=dict)
     foam_parameters: dict[str, FoamParameters] = field(default_factory=dict)
     posture: PostureResult | None = None
     impact_run: ImpactResult | None = None
+    filtered: bool = False
     matrix: MatrixResult | None = None
+    provenance: Provenance | None = None
     figures: dict[str, list[tuple[Path, str]]] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
 
@@ -158,8 +229,10 @@ def corridors_step(context: DemoContext) -> str:
     context.add_figure(
         "corridors",
         out / "corridors_fit.png",
-        "Impactor force against deflection: corridors (min/max) and median of the synthetic demo fleet, "
-        "with the fitted GV layer model of each region",
+        "Impactor force [kN] against deflection [mm] at the 8 load cases (spoiler, bumper, bonnet leading "
+        "edge, bonnet; at the centreline CL and the bumper corner BC): the curves of the SYNTHETIC demo "
+        "fleet (grey), their min-max corridors (shaded; blue loading, orange unloading) and medians "
+        "(solid), and the response of the GV layer model fitted to the region (dashed black).",
     )
     parameters = {
         region: fits[region].parameters if region in fits else published_parameters(region)
@@ -194,7 +267,11 @@ def posture_step(context: DemoContext) -> str:
     result.save_landmarks_csv(out / "posture_landmarks.csv")
     plt.close(plot_posture(result, out / "posture.png"))
     context.add_figure(
-        "posture", out / "posture.png", "THUMS posture 3: side and front views, targets annotated"
+        "posture",
+        out / "posture.png",
+        "THUMS posture 3 after inverse kinematics: side view (from the right) and front view of the "
+        "positioned model with the posture-table targets annotated (requested and achieved); axes in m, as "
+        "the posture plot draws them (1 m = 1000 mm).",
     )
     context.posture = result
     factors = ", ".join(f"{k} {v:.3f}" for k, v in result.scale_factors.items())
@@ -205,7 +282,6 @@ def posture_step(context: DemoContext) -> str:
 
 
 def impact_step(context: DemoContext) -> str:
-    """FC at 40 km/h on the demo posture -> run folder with trajectories and contact-force plots."""
     posture = context.posture or solve_posture(posture_targets("THUMS", 3))
     context.posture = posture
     with warnings.catch_warnings():
@@ -214,14 +290,53 @@ def impact_step(context: DemoContext) -> str:
     out = context.out_dir / "impact_FC_40kmh"
     notes = write_run_outputs(result, out, plot=True, animate=False, isomme=None)
     context.skipped += [f"impact: {note}" for note in notes]
+    dt_ms = 1e3 * result.dt
     context.add_figure(
-        "impact", out / "trajectories.png", "FC 40 km/h: sensor trajectories in the stationary-vehicle view"
+        "impact",
+        out / "trajectories.png",
+        "FC 40 km/h, THUMS:3: trajectories (x, z) [mm] of the sensors HC, C1, C7, T12, AC, KR, KL, MR, ML "
+        "over the FC midsection (grey), in the stationary-vehicle view (the vehicle's displacement "
+        "subtracted); the cross is the head impact point on the vehicle, with its wrap-around distance.",
     )
+    peak = 1e-3 * float(max(result.region_force.max(initial=0.0), result.head_force.max(initial=0.0)))
     context.add_figure(
         "impact",
         out / "contact_forces.png",
-        "FC 40 km/h: contact forces per region (raw, one-step impulses of the rigid contacts; peaks depend "
-        "on the time step) and head acceleration",
+        "FC 40 km/h: RAW (unfiltered) resultant contact force [kN] of each vehicle region, their total and "
+        "the head force against time [ms], symlog axis, C and H marked. The labelled spikes (up to "
+        f"{peak:.0f} kN) are one-step rigid impulses of the compaction end stop and the windscreen: their "
+        f"height scales with 1/dt (dt = {dt_ms:g} ms), they are not physical peak forces.",
+    )
+    context.filtered = filters_available()
+    filtered_png = context.out_dir / "impact_FC_40kmh_filtered.png"
+    plot_filtered_signals(result, filtered_png, filtered=context.filtered)
+    if context.filtered:
+        caption = (
+            f"FC 40 km/h, filtered: top, contact forces [kN] CFC {CFC_CONTACT_FORCE} (bold) over the raw "
+            "ones (thin, light), symlog axis; bottom, resultant head acceleration [g] around head impact H, "
+            f"CFC {CFC_HEAD_ACCELERATION} per component (red) over raw (grey). SAE J211-1 / ISO 6487 filters "
+            "(pyisomme) on the 0.1 ms output. Filtering lowers the rigid-contact spikes but their filtered "
+            "peaks still depend on dt."
+        )
+    else:
+        caption = (
+            "FC 40 km/h: contact forces [kN] and resultant head acceleration [g], RAW only: CFC filtering "
+            f"(SAE J211-1 / ISO 6487) needs pyisomme, which is not installed ({INSTALL_LINE})."
+        )
+        context.skipped.append(
+            "impact: CFC-filtered forces and head acceleration not drawn, raw only (filtering needs "
+            f"pyisomme; install: {INSTALL_LINE})"
+        )
+    context.add_figure("impact", filtered_png, caption)
+    energy_png = context.out_dir / "impact_FC_40kmh_energy.png"
+    plot_energy(result, energy_png)
+    context.add_figure(
+        "energy",
+        energy_png,
+        "FC 40 km/h energy account [J] against time [ms]: left, the changes of kinetic and potential energy "
+        "since t = 0, the joint-spring energy and the cumulative works of the foam, the rigid contacts, "
+        "friction and joint damping; right, the balance error stored(t) - stored(0) - works(t) in J and in % "
+        "of the pedestrian's kinetic energy relative to the vehicle.",
     )
     context.impact_run = result
     hct = "no head impact" if result.hct is None else f"HCT {result.hct * 1e3:.1f} ms"
@@ -230,60 +345,290 @@ def impact_step(context: DemoContext) -> str:
     return f"FC 40 km/h THUMS:3: {hct}{wad} -> {out}{note}"
 
 
-def _foam_table(fits: dict[str, FitResult]) -> Table:
-    rows = []
-    for region, fit in fits.items():
-        p = fit.parameters
-        rows.append(
-            (
-                region,
-                p.density,
-                1e3 * p.thickness,
-                1e-3 * p.t1,
-                1e-3 * p.t2,
-                1e-3 * p.t3,
-                p.e1,
-                p.e2,
-                p.absorption,
-                1e3 * p.offset,
-            )
-        )
-    columns = (
-        "region",
-        "density_kg_m3",
-        "thickness_mm",
-        "t1_kPa",
-        "t2_kPa",
-        "t3_kPa",
-        "e1",
-        "e2",
-        "absorption",
-        "offset_mm",
-    )
-    return Table(columns, rows, caption="fitted GV foam parameters (corridors step)", digits=3)
-
-
-def _reference_table(matrix: MatrixResult, model: str) -> Table | None:
-    rows = []
-    for row in matrix.rows:
-        reference = reference_hct(model, row.vehicle, row.speed_kmh)
-        if reference is not None:
-            reference_ms = 1e3 * reference
-            delta = None if row.hct_ms is None else 100.0 * (row.hct_ms - reference_ms) / reference_ms
-            rows.append((row.vehicle, row.speed_kmh, row.hct_ms, reference_ms, delta))
-    if not rows:
-        return None
-    return Table(
-        ("vehicle", "speed_kmh", "hct_ms", "reference_hct_ms", "difference_percent"),
-        rows,
-        caption=f"against the full-FE {model} HCT of procedure section 6 (the calibration data)",
-    )
-
-
 def _images(context: DemoContext, step: str) -> list[Block]:
     return [
         Image.from_file(path, caption) for path, caption in context.figures.get(step, []) if path.is_file()
     ]
+
+
+def _case_settings(context: DemoContext) -> CaseSettings:
+    return context.settings.matrix_settings or CaseSettings()
+
+
+def _settings_rows(context: DemoContext, spec: PostureSpec) -> list[tuple[str, str, str, str]]:
+    """Every setting that decides the results: (setting, load-case matrix, single run, unit)."""
+    settings = context.settings
+    case = _case_settings(context)
+    run = context.impact_run
+    missing = "step did not run"
+
+    def single(value: object) -> str:
+        return missing if run is None else str(value)
+
+    options = ", ".join(f"{k}={v}" for k, v in sorted(case.options.items())) or "none"
+    interval = None if run is None or len(run.time) < 2 else 1e3 * float(run.time[1] - run.time[0])
+    posture = spec.label if spec.digest is None else f"{spec.label} (solved posture, sha256 {spec.digest})"
+    return [
+        ("vehicles", ", ".join(settings.vehicles), single(run and run.vehicle), ""),
+        (
+            "impact speeds",
+            ", ".join(f"{v:g}" for v in settings.speeds_kmh),
+            single(run and f"{3.6 * run.speed:g}"),
+            "km/h",
+        ),
+        ("posture", posture, single(run and run.posture), ""),
+        ("friction pedestrian-vehicle", f"{case.friction:g}", single(run and f"{run.friction:g}"), "-"),
+        (
+            "friction pedestrian-ground",
+            f"{case.ground_friction:g}",
+            single(run and f"{run.ground_friction:g}"),
+            "-",
+        ),
+        (
+            "integrator time step dt",
+            f"{case.dt_ms if case.dt_ms is not None else 1e3 * DEFAULT_DT:g}",
+            single(run and f"{1e3 * run.dt:g}"),
+            "ms",
+        ),
+        ("end time", f"{case.t_end_ms:g}", single(run and f"{1e3 * run.t_end:g}"), "ms"),
+        ("output interval", f"{1e3 * OUTPUT_DT:g}", single(interval and f"{interval:g}"), "ms"),
+        ("further simulate options", options, single("none"), "SI" if case.options else ""),
+        (
+            "vehicle profiles",
+            case.vehicle_file or "embedded gv_profiles.toml",
+            single("embedded gv_profiles.toml"),
+            "",
+        ),
+        (
+            "foam of the vehicles",
+            "published Table AIV (GenericVehicle.load)",
+            single("published Table AIV (GenericVehicle.load)"),
+            "",
+        ),
+        (
+            "joint resistance",
+            "calibrated default (CALIBRATION)",
+            single("calibrated default (CALIBRATION)"),
+            "",
+        ),
+        ("HCT tolerance band", settings.hct_band.label, "", "of the reference HCT"),
+        (
+            "CFC filter classes (plots and peaks only)",
+            "",
+            f"forces CFC {CFC_CONTACT_FORCE}, head acceleration CFC {CFC_HEAD_ACCELERATION}"
+            if context.filtered
+            else "none (pyisomme missing)",
+            "",
+        ),
+    ]
+
+
+def _user_files(context: DemoContext) -> dict[str, Path]:
+    files = dict(context.user_files)
+    case = _case_settings(context)
+    if case.vehicle_file is not None:
+        files.setdefault("vehicle file of the matrix", Path(case.vehicle_file))
+    return files
+
+
+def _summary_blocks(
+    context: DemoContext,
+    spec: PostureSpec,
+    matrix: MatrixResult,
+    seconds: float,
+    checks: Sequence[ReferenceCheck],
+) -> list[Block]:
+    ok = [r for r in matrix.rows if r.hct_ms is not None]
+    sweep = matrix.sweep
+    executor = sweep.executor if sweep is not None else "no executor"
+    intro = (
+        "The whole procedure on the embedded data: demo-fleet stiffness corridors and GV foam fit, the "
+        f"{spec.label} posture by inverse kinematics, one FC 40 km/h run in detail, and the load-case matrix "
+        f"of {len(matrix.rows)} cases ({len(ok)} with head impact) run on {executor} in {seconds:.1f} s. "
+        f"Units: {UNITS}."
+    )
+    blocks: list[Block] = [Text(intro)]
+    band = context.settings.hct_band
+    passed = [c for c in checks if c.passed]
+    items = []
+    if checks:
+        verdict = "all inside" if len(passed) == len(checks) else f"{len(checks) - len(passed)} OUTSIDE"
+        items.append(
+            f"FC reference check ({spec.model}, procedure section 6): {len(passed)} of {len(checks)} cases "
+            f"inside the band {band.label} ({verdict}). This checks the calibration only; other vehicles are "
+            "predictions."
+        )
+    else:
+        items.append(f"FC reference check: no reference HCT for model {spec.model} in this matrix.")
+    if sweep is not None:
+        items.append(
+            f"Load-case matrix: {len(sweep.computed)} cases computed now, {len(sweep.resumed)} resumed from "
+            f"an earlier run with the same settings, {len(sweep.failures)} failed (see Warnings and "
+            "failures)."
+        )
+    run = context.impact_run
+    if run is not None:
+        hct = "no head impact" if run.hct is None else f"HCT {1e3 * run.hct:.1f} ms"
+        items.append(
+            f"Single run {run.vehicle} {3.6 * run.speed:.0f} km/h: {hct}; energy balance error "
+            f"{100 * run.energy_error_fraction:.2f} % of the pedestrian's kinetic energy (limit "
+            f"{100 * ENERGY_ERROR_LIMIT:g} %); {len(run.warnings)} warning(s)."
+        )
+    items.append(
+        "Read the sections 'Assumptions and limits' (synthetic demo fleet, representative GV profiles, what "
+        "is validated, what depends on dt) and 'Warnings and failures' before signing."
+    )
+    blocks.append(Bullets(items))
+    if context.skipped:
+        blocks.append(Text("Left out of this run: " + "; ".join(context.skipped) + ".", css_class="warn"))
+    return blocks
+
+
+def _corridor_blocks(context: DemoContext) -> list[Block]:
+    if not context.foam_fits:
+        blocks: list[Block] = [Text("The corridors step wrote no results in this run.", css_class="warn")]
+        return blocks + _images(context, "corridors")
+    blocks = [
+        Text(LSDYNA_UNITS_NOTE),
+        fit_quality_table(context.foam_fits),
+        fit_parameter_table(context.foam_fits),
+    ]
+    notes = fit_notes(context.foam_fits)
+    if notes is not None:
+        blocks.append(notes)
+    return blocks + _images(context, "corridors")
+
+
+def _posture_blocks(context: DemoContext, spec: PostureSpec) -> list[Block]:
+    if context.posture is None:
+        return [
+            Text(
+                f"The posture step did not run in this report; the matrix used posture {spec.label} from the "
+                "posture table (solved on each worker).",
+                css_class="warn",
+            )
+        ]
+    return [
+        Text(
+            f"Posture {spec.label}, positioned by inverse kinematics; every target is measured from "
+            "landmarks (lengths in mm, angles in deg)."
+        ),
+        posture_table(context.posture),
+        *_images(context, "posture"),
+    ]
+
+
+def _matrix_blocks(
+    context: DemoContext, spec: PostureSpec, matrix: MatrixResult, checks: Sequence[ReferenceCheck]
+) -> list[Block]:
+    out = context.out_dir
+    band = context.settings.hct_band
+    blocks: list[Block] = [
+        Table(
+            CASE_COLUMNS,
+            [r.cells() for r in matrix.rows],
+            caption="load-case matrix: HCT = H - C with C (first increase of the bumper contact force) and H "
+            "(first non-zero head-vehicle contact force), head wrap-around distance and head impact speed "
+            "relative to the vehicle, per vehicle and speed",
+        )
+    ]
+    if checks:
+        blocks.append(reference_table(checks, spec.model, band))
+    else:
+        blocks.append(
+            Text(f"No full-FE reference HCT for model {spec.model} in this matrix.", css_class="warn")
+        )
+    blocks.append(
+        Image.from_file(
+            out / "hct_vs_speed.png",
+            f"Head contact time HCT = H - C [ms] against impact speed [km/h], one line per generic vehicle, "
+            f"posture {spec.label}; open diamonds: the full-FE {spec.model} reference of procedure section 6 "
+            f"(FC only), error bars and shading: the tolerance band {band.label}.",
+        )
+    )
+    blocks.append(
+        Image.from_file(
+            matrix.out_dir / "trajectories.png",
+            "Sensor trajectories (x, z) [mm] of every case in the stationary-vehicle view, rows vehicles, "
+            "columns speeds: head centre HC red, the other sensors grey, the head impact circled, the "
+            "vehicle midsection outline grey.",
+        )
+    )
+    return blocks
+
+
+def _single_run_blocks(context: DemoContext) -> list[Block]:
+    run = context.impact_run
+    if run is None:
+        return [Text("The impact step did not run in this report.", css_class="warn")]
+    blocks: list[Block] = [run_numbers_table(run, context.filtered), peak_force_table(run, context.filtered)]
+    if not context.filtered:
+        blocks.append(
+            Text(
+                f"Filtered values and curves need pyisomme; install it with: {INSTALL_LINE}", css_class="warn"
+            )
+        )
+    blocks += _images(context, "impact")
+    blocks += [energy_table(run), energy_verdict(run)]
+    blocks += _images(context, "energy")
+    if run.warnings:
+        blocks.append(Bullets([f"warning of the run: {w}" for w in run.warnings], css_class="warn"))
+    else:
+        blocks.append(Text("The run reported no warnings."))
+    return blocks
+
+
+def _finished_utc(folder: Path | None) -> str | None:
+    """When a finished case was computed (its ``case.json``), None when that cannot be read."""
+    if folder is None:
+        return None
+    try:
+        value = json.loads((folder / "case.json").read_text(encoding="utf-8")).get("finished_utc")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return value if isinstance(value, str) else None
+
+
+def _warning_blocks(context: DemoContext, matrix: MatrixResult) -> list[Block]:
+    items: list[str] = []
+    run = context.impact_run
+    if run is not None:
+        items += [f"single run {run.vehicle} {3.6 * run.speed:.0f} km/h: {w}" for w in run.warnings]
+    for row in matrix.rows:
+        folder = matrix.case_folder(row.vehicle, row.speed_kmh)
+        if row.status.startswith("failed"):
+            continue
+        try:
+            case_warnings = read_summary(folder).get("warnings", [])
+        except PedcertError as error:
+            items.append(
+                f"matrix case {row.vehicle} {row.speed_kmh:g} km/h: its summary cannot be read ({error})"
+            )
+            continue
+        items += [f"matrix case {row.vehicle} {row.speed_kmh:g} km/h: {w}" for w in case_warnings]
+    sweep = matrix.sweep
+    if sweep is not None:
+        items += [f"matrix case {o.key} FAILED: {o.error}" for o in sweep.failures]
+        items += [f"matrix case {o.key} recomputed: {o.note}" for o in sweep.outcomes if o.note]
+        if sweep.resumed:
+            finished = sorted(filter(None, (_finished_utc(o.folder) for o in sweep.resumed)))
+            when = f" (finished {finished[0]} to {finished[-1]})" if finished else ""
+            items.append(
+                f"{len(sweep.resumed)} matrix case(s) resumed from an earlier run{when}: the sweep checks "
+                "their settings, not the pedcert version or revision that computed them; delete "
+                f"{matrix.out_dir} and rerun to compute every case with this revision"
+            )
+    items += [f"left out: {note}" for note in context.skipped]
+    blocks: list[Block] = []
+    if items:
+        blocks.append(Bullets(items, css_class="warn"))
+    else:
+        blocks.append(
+            Text("None: no run warned, no matrix case failed or was recomputed, nothing was left out.")
+        )
+    if sweep is not None and (sweep.failures or any(o.note for o in sweep.outcomes)):
+        blocks.append(Text(sweep.summary(), preformatted=True))
+    return blocks
 
 
 def report_step(context: DemoContext) -> str:
@@ -303,45 +648,57 @@ def report_step(context: DemoContext) -> str:
     )
     context.matrix = matrix
     seconds = time.perf_counter() - start
-    ok = [r for r in matrix.rows if r.hct_ms is not None]
-    executor = matrix.sweep.executor if matrix.sweep is not None else "no executor"
-    intro = (
-        "The whole procedure on the embedded data: demo-fleet stiffness corridors and GV foam fit, the "
-        f"{spec.label} posture by inverse kinematics, and the load-case matrix of {len(matrix.rows)} cases "
-        f"({len(ok)} with head impact) run on {executor} in {seconds:.1f} s. Units: mm, ms, km/h."
+    band = settings.hct_band
+    checks = check_against_reference(matrix.rows, spec.model, band)
+    plot_hct_vs_speed(
+        matrix.rows,
+        out / "hct_vs_speed.png",
+        reference=reference_hct_ms(spec.model),
+        band=(band.lower, band.upper),
+        reference_label=f"full-FE {spec.model}",
     )
-    summary_blocks: list[Block] = [Text(intro)]
-    if context.skipped:
-        summary_blocks.append(
-            Text("Left out of this run: " + "; ".join(context.skipped) + ".", css_class="warn")
-        )
-    sections = [Section("Summary", summary_blocks)]
-    corridor_blocks: list[Block] = [_foam_table(context.foam_fits)] if context.foam_fits else []
-    corridor_blocks += _images(context, "corridors")
-    if not corridor_blocks:
-        corridor_blocks.append(Text("The corridors step wrote no results in this run.", css_class="warn"))
-    sections.append(Section("Stiffness corridors and GV foam fit", corridor_blocks))
-    posture_blocks: list[Block] = [Text(f"Posture {spec.label}.")]
-    if context.posture is not None:
-        posture_blocks.append(Text(str(context.posture.table()), preformatted=True))
-    sections.append(Section("Posture", posture_blocks + _images(context, "posture")))
-    matrix_blocks: list[Block] = [matrix.table()]
-    reference = _reference_table(matrix, spec.model)
-    if reference is not None:
-        matrix_blocks.append(reference)
-    matrix_blocks.append(Image.from_file(out / "matrix" / "hct_vs_speed.png", "HCT against impact speed"))
-    matrix_blocks.append(
-        Image.from_file(out / "matrix" / "trajectories.png", "sensor trajectories per case (HC red)")
+    provenance = collect_provenance(
+        context.command,
+        _settings_rows(context, spec),
+        ("setting", "load-case matrix", "single run", "unit"),
+        _user_files(context),
     )
-    sections.append(Section("Load-case matrix", matrix_blocks))
-    impact_images = _images(context, "impact")
-    if impact_images:
-        sections.append(Section("Single run: FC at 40 km/h", impact_images))
-    if matrix.sweep is not None and matrix.sweep.failures:
-        sections.append(Section("Failures", [Text(matrix.sweep.summary(), css_class="warn")]))
-    report = write_report(out / "report.html", "pedcert: pedestrian HBM certification procedure", sections)
+    context.provenance = provenance
+    write_text(out / "provenance.json", json.dumps(provenance.to_dict(), indent=2) + "\n")
+    fitted = list(context.foam_fits)
+    blocks = {
+        "Summary": _summary_blocks(context, spec, matrix, seconds, checks),
+        "Provenance": [
+            Text(
+                "What made this report and what decides its numbers; the same record is in provenance.json "
+                "beside it. Rerun with the same version, inputs (SHA-256) and settings to reproduce it."
+            ),
+            *provenance.blocks(),
+        ],
+        "Assumptions and limits": [
+            assumptions(
+                fitted,
+                "the published Table AIV parameters (GenericVehicle.load): the foam fitted to the synthetic "
+                "fleet above is written to gv_foam.k but not used by the impact runs",
+            )
+        ],
+        "Stiffness corridors and GV foam fit": _corridor_blocks(context),
+        "Posture": _posture_blocks(context, spec),
+        "Load-case matrix": _matrix_blocks(context, spec, matrix, checks),
+        "Single run: FC at 40 km/h": _single_run_blocks(context),
+        "Warnings and failures": _warning_blocks(context, matrix),
+    }
+    sections = [Section(title, blocks[title]) for title in REPORT_SECTIONS]
+    report = write_report(
+        out / "report.html",
+        "pedcert: pedestrian HBM certification procedure",
+        sections,
+        subtitle=f"pedcert {provenance.version}, git {provenance.git}",
+        generated=provenance.created,
+    )
     failed = matrix.sweep.failures if matrix.sweep is not None else ()
     failures = f", {len(failed)} failed" if failed else ""
+    ok = [r for r in matrix.rows if r.hct_ms is not None]
     return (
         f"{len(ok)} of {len(matrix.rows)} load cases with head impact{failures}; report: {report.resolve()}"
     )
@@ -365,17 +722,21 @@ def run_demo(
     settings: DemoSettings | None = None,
     steps: Sequence[DemoStep] | None = None,
     context: DemoContext | None = None,
+    command: str | None = None,
 ) -> Iterator[tuple[DemoStep, str, float]]:
     """Run the demo steps in order into ``out_dir``; yield (step, summary, wall time [s]) as each finishes.
 
     ``steps`` defaults to :data:`DEMO_PLAN`. The steps share ``context`` (a new one by default; pass your
     own to read what the steps produced, e.g. ``context.skipped``); a step's error stops the demo (the
-    command line prints it as one line).
+    command line prints it as one line). ``command`` is recorded in the report's provenance (default: the
+    context's, else the process's command line when it is ``pedcert``, else "Python API").
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if context is None:
         context = DemoContext(out, settings or DemoSettings())
+    if command is not None:
+        context.command = command
     for step in DEMO_PLAN if steps is None else steps:
         start = time.perf_counter()
         summary = step.run(context)

@@ -32,21 +32,89 @@ __all__ = [
 ]
 
 
-def plot_hct_vs_speed(rows: Sequence[CaseRow], path: str | os.PathLike[str]) -> Path:
-    """Plot HCT [ms] against impact speed [km/h], one line per vehicle; write a PNG atomically."""
+def plot_hct_vs_speed(
+    rows: Sequence[CaseRow],
+    path: str | os.PathLike[str],
+    reference: Mapping[tuple[str, float], float] | None = None,
+    band: tuple[float, float] | None = None,
+    reference_label: str = "full-FE reference",
+) -> Path:
+    """Plot HCT [ms] against impact speed [km/h], one line per vehicle; write a PNG atomically.
+
+    Parameters
+    ----------
+    rows : sequence of CaseRow
+        The cases (``vehicle``, ``speed_kmh``, ``hct_ms``).
+    path : path
+        The PNG to write.
+    reference : mapping (vehicle, speed_kmh) -> HCT [ms], optional
+        Reference HCTs to draw as open diamonds in the vehicle's colour, for example
+        :func:`pedcert.procedure.acceptance.reference_hct_ms` of the posture's model (the full-FE FC row of
+        procedure section 6, :data:`pedcert.impact.REFERENCE_HCT` in ms).
+    band : (lower, upper), optional
+        Tolerance band around each reference point as fractions of it (e.g. ``(-0.07, 0.035)``), drawn as
+        error bars and, along a vehicle with two or more reference points, as a shaded band.
+    reference_label : str
+        Legend label of the reference points.
+
+    Raises
+    ------
+    ProcedureInputError
+        A reference key that is not (vehicle, speed_kmh), or a band that is not (negative, positive).
+    """
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
-    for vehicle in dict.fromkeys(r.vehicle for r in rows):
+    reference = dict(reference or {})
+    for key in reference:
+        if not (isinstance(key, tuple) and len(key) == 2):
+            raise ProcedureInputError(
+                f"reference key {key!r} must be (vehicle, speed_kmh) with the HCT in ms; for "
+                "pedcert.impact.REFERENCE_HCT use pedcert.procedure.acceptance.reference_hct_ms(model)"
+            )
+    if band is not None and not (len(band) == 2 and band[0] < 0 < band[1]):
+        raise ProcedureInputError(
+            f"band {band!r} must be (lower < 0, upper > 0) fractions, e.g. (-0.07, 0.035)"
+        )
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    vehicles = list(dict.fromkeys([r.vehicle for r in rows] + [v for v, _ in reference]))
+    for k, vehicle in enumerate(vehicles):
+        colour = f"C{k % 10}"
         points = [(r.speed_kmh, r.hct_ms) for r in rows if r.vehicle == vehicle and r.hct_ms is not None]
         if points:
             speeds, hcts = zip(*sorted(points), strict=True)
-            ax.plot(speeds, hcts, "o-", label=vehicle)
-    ax.set(xlabel="impact speed [km/h]", ylabel="HCT [ms]", title="head contact time")
+            ax.plot(speeds, hcts, "o-", color=colour, label=f"{vehicle}, pedcert")
+        marks = sorted((s, h) for (v, s), h in reference.items() if v == vehicle)
+        if not marks:
+            continue
+        speeds_ref = np.array([s for s, _ in marks])
+        hcts_ref = np.array([h for _, h in marks])
+        label = f"{vehicle}, {reference_label}"
+        if band is not None:
+            low, high = hcts_ref * (1 + band[0]), hcts_ref * (1 + band[1])
+            ax.errorbar(
+                speeds_ref,
+                hcts_ref,
+                yerr=[hcts_ref - low, high - hcts_ref],
+                fmt="D",
+                mfc="white",
+                color=colour,
+                ms=6,
+                capsize=4,
+                lw=1.0,
+                label=f"{label}, band {100 * band[0]:+.3g} % / {100 * band[1]:+.3g} %",
+            )
+            if len(marks) > 1:
+                ax.fill_between(speeds_ref, low, high, color=colour, alpha=0.12, lw=0)
+        else:
+            ax.plot(speeds_ref, hcts_ref, "D", mfc="white", color=colour, ms=6, label=label)
+    speeds_all = sorted({float(r.speed_kmh) for r in rows} | {float(s) for _, s in reference})
+    if speeds_all:
+        ax.set_xticks(speeds_all)
+    ax.set(xlabel="impact speed [km/h]", ylabel="HCT = H - C [ms]", title="head contact time")
     ax.grid(alpha=0.3)
     if ax.lines:
-        ax.legend()
-    else:
+        ax.legend(fontsize=7)
+    if not any(r.hct_ms is not None for r in rows):
         ax.text(0.5, 0.5, "no case with head impact", transform=ax.transAxes, ha="center", color="C3")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
@@ -111,33 +179,41 @@ def plot_trajectory_grid(
 
 
 def plot_hct_bars(rows: Sequence[SensitivityRow], path: str | os.PathLike[str]) -> Path:
-    """Bar chart of HCT [ms] per case, grouped by varied setting, the baseline as a dashed line."""
+    """Bar chart of HCT [ms] per case, grouped by varied setting, the baseline as a dashed line.
+
+    The axis starts at zero (bar heights are proportional to HCT); each bar carries its value and its
+    difference to the baseline, so that differences of a few percent stay readable. A case without HCT is
+    hatched and labelled with its status.
+    """
     import matplotlib.pyplot as plt
 
     labels = [f"{r.parameter}\n{r.value}" if r.parameter != "baseline" else "baseline" for r in rows]
     values = [r.hct_ms if r.hct_ms is not None else 0.0 for r in rows]
     groups = list(dict.fromkeys(r.parameter for r in rows))
     colours = [f"C{groups.index(r.parameter) % 10}" for r in rows]
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(rows) + 2), 4.4), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.62 * len(rows) + 2), 4.6), constrained_layout=True)
     bars = ax.bar(range(len(rows)), values, color=colours)
+    baseline = rows[0].hct_ms if rows and rows[0].parameter == "baseline" else None
+    top = max(values, default=0.0)
     for bar, row in zip(bars, rows, strict=True):
+        x = bar.get_x() + bar.get_width() / 2
         if row.hct_ms is None:
             bar.set_hatch("//")
-            ax.text(
-                bar.get_x() + bar.get_width() / 2,
-                0,
-                row.status.split(":")[0],
-                rotation=90,
-                ha="center",
-                va="bottom",
-                fontsize=7,
-            )
-    if rows and rows[0].hct_ms is not None:
-        ax.axhline(rows[0].hct_ms, ls="--", color="k", lw=0.8)
-        finite = [v for v in values if v > 0]
-        ax.set_ylim(0.9 * min(finite), 1.05 * max(finite))
+            ax.text(x, 0, row.status.split(":")[0], rotation=90, ha="center", va="bottom", fontsize=7)
+            continue
+        text = f"{row.hct_ms:.1f}"
+        if baseline is not None and row is not rows[0]:
+            text += f"\n{row.hct_ms - baseline:+.1f}"
+        ax.text(x, row.hct_ms + 0.01 * top, text, ha="center", va="bottom", fontsize=6.5)
+    if baseline is not None:
+        ax.axhline(baseline, ls="--", color="k", lw=0.8)
+    ax.set_ylim(0.0, 1.15 * top if top > 0 else 1.0)
     ax.set_xticks(range(len(rows)), labels, rotation=60, ha="right", fontsize=7)
-    ax.set(ylabel="HCT [ms]", title="HCT per varied setting (dashed: baseline)")
+    ax.set(
+        ylabel="HCT [ms] (axis from zero)",
+        title="HCT per varied setting (dashed: baseline; labels: HCT and difference to it [ms])",
+    )
+    ax.title.set_fontsize(9)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
@@ -168,7 +244,10 @@ def plot_trajectory_overlay(result: SensitivityResult, parameter: str, path: str
         xlabel="x, stationary vehicle [mm]", ylabel="z [mm]", title=f"head trajectories, varying {parameter}"
     )
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, "no case with head impact", transform=ax.transAxes, ha="center", color="C3")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)

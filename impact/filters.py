@@ -1,0 +1,210 @@
+"""Channel frequency class (CFC) filtering of a run's time histories, SAE J211-1 / ISO 6487, via pyisomme.
+
+Crash-test channels are compared after a standard low-pass filter: SAE J211-1 (Instrumentation for impact
+test, Part 1: electronic instrumentation) and ISO 6487 (Road vehicles: measurement techniques in impact
+tests, instrumentation) define it as a 4-pole phaseless Butterworth filter (a 2-pole filter run forwards
+and backwards) whose class CFC names the frequency band it passes flat: CFC 1000 for head accelerations,
+CFC 600 for contact forces of this procedure's plots. pedcert does not implement the filter itself: it
+uses ``pyisomme``'s ``Channel.cfc`` (ISO 6487 Annex A method, the record padded at both ends by mirrored
+points before filtering) on a channel built from a pandas DataFrame, as :mod:`pedcert.impact.isomme` builds
+them. ``pyisomme`` is an optional dependency (see :data:`pedcert.impact.isomme.INSTALL_LINE`); without it
+:func:`cfc_filter` raises :class:`FilterMissingError`, and :func:`filters_available` says so beforehand.
+
+The run's outputs are unfiltered (procedure section 4); filter only to plot or to compare with filtered
+test data. Peaks of the rigid contacts' one-step impulses (:mod:`pedcert.impact.result`) stay dependent on
+the time step after filtering too: the filter spreads an impulse over about a millisecond, but the impulse
+of a rigid impact itself depends on the discrete contact sequence.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import math
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from pedcert.impact.errors import ImpactInputError
+from pedcert.impact.isomme import INSTALL_LINE, IsoMmeMissingError
+
+__all__ = [
+    "CFC_CONTACT_FORCE",
+    "CFC_HEAD_ACCELERATION",
+    "FilterInputError",
+    "FilterMissingError",
+    "cfc_filter",
+    "filtered_forces",
+    "filtered_head_acceleration",
+    "filters_available",
+]
+
+#: Channel frequency class of the head acceleration (SAE J211-1 / ISO 6487 class A, CFC 1000).
+CFC_HEAD_ACCELERATION = 1000
+#: Channel frequency class of the contact forces in pedcert's filtered plots (class B, CFC 600).
+CFC_CONTACT_FORCE = 600
+#: Design frequency of the filter relative to its CFC (SAE J211-1 Appendix C: omega_d = 2 pi CFC 1.25 / 0.6).
+_DESIGN_FACTOR = 1.25 / 0.6
+#: Largest relative scatter of the sampling intervals accepted as uniform sampling.
+_UNIFORM_TOLERANCE = 1e-6
+#: Any valid 16-character ISO code with filter class 0 (unfiltered): the filter does not depend on it.
+_CODE = "0000000000000000"
+
+
+class FilterInputError(ImpactInputError):
+    """A time history cannot be CFC-filtered (non-uniform sampling, too few samples, a CFC out of range)."""
+
+
+class FilterMissingError(IsoMmeMissingError):
+    """``pyisomme``, which the CFC filtering uses, is not installed; the message gives the install line."""
+
+
+def _pyisomme_channel() -> Any:
+    try:
+        from pyisomme import Channel
+    except ImportError as error:
+        raise FilterMissingError(
+            f"CFC filtering (SAE J211-1 / ISO 6487) needs pyisomme, which is not importable ({error}); "
+            f"install it with: {INSTALL_LINE}"
+        ) from None
+    return Channel
+
+
+def filters_available() -> bool:
+    """Tell whether :func:`cfc_filter` can run (``pyisomme`` importable)."""
+    try:
+        _pyisomme_channel()
+    except FilterMissingError:
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Keep pyisomme's log lines and progress output out of pedcert's output."""
+    logger = logging.getLogger("pyisomme")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            yield
+    finally:
+        logger.setLevel(level)
+
+
+def cfc_filter(time_s: Any, values: Any, cfc: float) -> np.ndarray:
+    """Return ``values`` filtered with channel frequency class ``cfc`` (SAE J211-1 / ISO 6487, via pyisomme).
+
+    Parameters
+    ----------
+    time_s : array_like
+        (N,) sample times [s], uniformly spaced (for example a run's ``time``, every 0.1 ms).
+    values : array_like
+        (N,) samples of one channel, any unit (the filter is linear; the result has the same unit).
+    cfc : float
+        Channel frequency class [Hz], e.g. :data:`CFC_HEAD_ACCELERATION` (1000) or :data:`CFC_CONTACT_FORCE`
+        (600).
+
+    Returns
+    -------
+    np.ndarray
+        (N,) the filtered samples, a new array.
+
+    Raises
+    ------
+    FilterInputError
+        Arrays of different lengths or not one-dimensional, fewer than 4 samples, non-finite values, times
+        not strictly increasing or not uniformly spaced, or a CFC that is not positive or whose filter does
+        not fit below the Nyquist frequency of the sampling (sampling rate below 4.2 x CFC).
+    FilterMissingError
+        ``pyisomme`` is not installed.
+    """
+    t = np.asarray(time_s, dtype=float)
+    x = np.asarray(values, dtype=float)
+    if t.ndim != 1 or x.ndim != 1 or t.shape != x.shape:
+        raise FilterInputError(
+            f"CFC filtering needs two 1-D arrays of equal length (time, values); got shapes {t.shape} and "
+            f"{x.shape}: filter one channel at a time"
+        )
+    if len(t) < 4:
+        raise FilterInputError(f"CFC filtering needs at least 4 samples, got {len(t)}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+        raise FilterInputError("CFC filtering needs finite times and values; the channel holds NaN or inf")
+    steps = np.diff(t)
+    interval = float(np.mean(steps))
+    if not interval > 0 or np.any(steps <= 0):
+        raise FilterInputError("CFC filtering needs strictly increasing sample times")
+    scatter = float(np.max(np.abs(steps - interval))) / interval
+    if scatter > _UNIFORM_TOLERANCE:
+        raise FilterInputError(
+            f"CFC filtering needs uniformly sampled data: the sampling intervals range from "
+            f"{1e3 * steps.min():.6g} to {1e3 * steps.max():.6g} ms; resample onto a uniform grid first "
+            "(np.interp)"
+        )
+    cfc = float(cfc)
+    if not (math.isfinite(cfc) and cfc > 0):
+        raise FilterInputError(f"CFC {cfc} Hz must be a positive number, e.g. 600 or 1000")
+    rate = 1.0 / interval
+    if 2 * math.pi * _DESIGN_FACTOR * cfc * interval / 2 >= 0.95 * math.pi / 2:
+        raise FilterInputError(
+            f"CFC {cfc:g} needs a higher sampling rate than {rate:.6g} Hz (the filter's design frequency "
+            f"{_DESIGN_FACTOR * cfc:.0f} Hz must lie below the Nyquist frequency {rate / 2:.6g} Hz); sample "
+            f"at least {4.4 * cfc:.0f} Hz or use a lower CFC"
+        )
+    channel_class = _pyisomme_channel()
+    import pandas as pd
+
+    frame = pd.DataFrame({"value": x}, index=t)
+    with _quiet():
+        channel = channel_class(_CODE, frame, unit="1", info=[("Sampling interval", interval)])
+        if hasattr(channel, "cfc_hz"):  # pyisomme builds where cfc() takes an ISO filter class letter
+            filtered = channel.cfc_hz(cfc, method="ISO-6487")
+        else:
+            filtered = channel.cfc(cfc, method="ISO-6487")
+        out = np.array(filtered.get_data(), dtype=float)
+    if out.shape != x.shape or not np.all(np.isfinite(out)):
+        raise FilterInputError(
+            f"pyisomme's CFC {cfc:g} filter returned {out.shape} samples (expected {x.shape}) or non-finite "
+            "values: check the pyisomme version (tested with 1.1.0)"
+        )
+    return out
+
+
+def filtered_head_acceleration(result: Any, cfc: float = CFC_HEAD_ACCELERATION) -> np.ndarray:
+    """Return the resultant head (HC) acceleration [m/s^2] of a run, CFC-filtered per component.
+
+    As SAE J211-1 prescribes for a resultant: the x, y and z components
+    (``result.head_acceleration_components``) are filtered, then combined.
+
+    Raises
+    ------
+    FilterInputError, FilterMissingError
+        As :func:`cfc_filter`.
+    """
+    components = np.asarray(result.head_acceleration_components, dtype=float)
+    filtered = np.column_stack([cfc_filter(result.time, components[:, a], cfc) for a in range(3)])
+    return np.linalg.norm(filtered, axis=1)
+
+
+def filtered_forces(result: Any, cfc: float = CFC_CONTACT_FORCE) -> dict[str, np.ndarray]:
+    """Return the CFC-filtered resultant contact forces [N] of a run: every region, ``"total"``, ``"head"``.
+
+    The run stores resultants only (:class:`~pedcert.impact.result.ImpactResult`), so the resultant is
+    filtered; its small undershoot next to a spike is cut at zero (a contact force does not pull).
+
+    Raises
+    ------
+    FilterInputError, FilterMissingError
+        As :func:`cfc_filter`.
+    """
+    signals = {region: result.force(region) for region in result.regions}
+    signals["total"] = np.asarray(result.total_force)
+    signals["head"] = np.asarray(result.head_force)
+    return {
+        name: np.maximum(cfc_filter(result.time, values, cfc), 0.0)
+        if np.any(values)
+        else np.zeros(len(values))
+        for name, values in signals.items()
+    }
