@@ -38,10 +38,7 @@ STICK = (
 
 
 def _figure(**kwargs: Any) -> tuple[Any, Any]:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # the backend is the caller's (inline in a notebook, Agg headless)
 
     return plt.subplots(**kwargs)
 

@@ -63,10 +63,7 @@ def plot_posture(result: PostureResult, path: str | os.PathLike[str] | None = No
     is the collision sphere. Angle targets are written at their joint (achieved value and residual), length
     targets as dimension lines; lengths in mm, angles in deg.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # the backend is the caller's (inline in a notebook, Agg headless)
     from matplotlib.patches import Circle
 
     points = _points(result)
