@@ -17,6 +17,12 @@ from pedcert.impact.result import ImpactResult, load_run
 from pedcert.impact.simulation import CALIBRATION, DEFAULT_DT, OUTPUT_DT, HeadImpactWarning, simulate
 from pedcert.impact.system import SENSORS
 from pedcert.impact.vehicle import CATEGORIES, FOAM_REGIONS, RIGID_REGIONS, GenericVehicle
+from pedcert.impact.vehicle_import import (
+    VehicleImport,
+    VehicleImportError,
+    import_vehicle,
+    vehicle_from_keyword,
+)
 
 __all__ = [
     "CALIBRATION",
@@ -37,9 +43,13 @@ __all__ = [
     "JointResistance",
     "SimulationUnstableError",
     "TimeHistoryError",
+    "VehicleImport",
+    "VehicleImportError",
+    "import_vehicle",
     "load_run",
     "read_isomme",
     "reference_hct",
     "simulate",
+    "vehicle_from_keyword",
     "write_isomme",
 ]

@@ -30,7 +30,7 @@ from pedcert.impact.plots import animate_run, plot_contact_forces, plot_trajecto
 from pedcert.impact.result import ImpactResult
 from pedcert.impact.simulation import HeadImpactWarning, simulate
 from pedcert.impact.vehicle import FOAM_REGIONS, GenericVehicle
-from pedcert.posture import PostureResult, load_posture, posture_targets, solve_posture
+from pedcert.posture import PostureResult, load_posture, size_posture
 
 __all__ = ["register", "result_lines", "write_run_outputs"]
 
@@ -38,7 +38,7 @@ __all__ = ["register", "result_lines", "write_run_outputs"]
 def _posture(options: CaseOptions) -> PostureResult:
     if options.posture_file is not None:
         return load_posture(options.posture_file)
-    return solve_posture(posture_targets(*options.posture))
+    return size_posture(options.size, *options.posture)
 
 
 def _vehicle(options: CaseOptions, foam_fits: list[str]) -> GenericVehicle:

@@ -16,6 +16,9 @@ joints of the leg and spine, a few at the arm); the stop constants are *project 
 factors ``stiffness_scale`` and ``damping_scale`` are the free parameters calibrated against the procedure's
 HCT table (section 6), see :data:`pedcert.impact.simulation.CALIBRATION`.
 
+Pedestrian sizes (:mod:`pedcert.posture.sizes`) scale the law by geometric similitude,
+:meth:`JointResistance.scaled`.
+
 The integrator treats these terms implicitly (their tangent stiffness and damping enter the iteration
 matrix, :meth:`JointResistance.tangent`), so stiff stops do not limit the time step.
 """
@@ -24,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from types import MappingProxyType
 
@@ -149,6 +152,51 @@ class JointResistance:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0) or (name == "stop_reference" and value == 0):
                 raise ImpactInputError(f"joint resistance {name} must be a finite number >= 0, got {value}")
+
+    def scaled(self, length_scale: float) -> JointResistance:
+        """Return the law of a geometrically similar pedestrian, ``length_scale`` times the AM50's size.
+
+        Similitude rule (dimensional analysis; geometric similitude with equal material, struck at the same
+        speed). With the length scale ``L = length_scale`` and equal density the masses scale as ``L**3``
+        and, the impact speed being the same, times as ``T = L / 1 = L`` (a time is a length over a speed).
+        Equal material at equal strain carries equal stress: forces scale as stress x area, ``L**2``, and
+        torques as force x lever, ``L**3``. A joint angle is dimensionless, so
+
+        - rotational stiffness ``k`` [N m/rad] scales as ``L**3`` (torque per radian);
+        - damping ``c`` [N m s/rad] as ``L**3 * T = L**4`` (torque per angular rate, the rate scaling as
+          ``1 / T``);
+        - the stops' stiffness as ``L**3``, their damping as ``L**4``, their reference excursion (an angle)
+          not at all.
+
+        Check: segment inertias scale as mass x length squared, ``L**5``, so the natural frequency
+        ``sqrt(k / I)`` scales as ``1 / L = 1 / T`` and the damping ratio ``c / (2 sqrt(k I))`` is unchanged:
+        the scaled pedestrian's joints respond like the AM50's, in space scaled by ``L`` and in time by ``T``.
+        Not similar: gravity (its torques scale as ``L**4``, not ``L**3``), and real tissue (a child's joints
+        are not the adult's material; a fixed viscosity would give ``c ~ L**3``).
+
+        Parameters
+        ----------
+        length_scale : float
+            Stature over the AM50's [-] (:func:`pedcert.posture.sizes.joint_length_scale`); 1 returns this
+            law unchanged.
+
+        Raises
+        ------
+        ImpactInputError
+            For a length scale that is not a positive finite number.
+        """
+        scale = float(length_scale)
+        if not (math.isfinite(scale) and scale > 0):
+            raise ImpactInputError(f"joint-law length scale must be a positive number, got {length_scale!r}")
+        if scale == 1.0:
+            return self
+        return replace(
+            self,
+            stiffness_scale=self.stiffness_scale * scale**3,
+            damping_scale=self.damping_scale * scale**4,
+            stop_stiffness=self.stop_stiffness * scale**3,
+            stop_damping=self.stop_damping * scale**4,
+        )
 
     def bind(self, model: pin.Model, q0: np.ndarray) -> BoundJointResistance:
         """Arrays of this law for the revolute joints of ``model`` about the posture ``q0``."""

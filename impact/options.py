@@ -8,6 +8,8 @@ added by :func:`add_case_options` and read back, checked, by :func:`case_options
 - the posture: ``--posture MODEL:ID`` (``THUMS:3``, the one spelling of a posture-table row everywhere) or
   ``--posture-file posture.json`` (a posture of ``pedcert posture -o``); a bare ``--posture 3`` with
   ``--model THUMS`` is still understood;
+- the pedestrian size: ``--size AM95`` (6YO, AF05, AM50, AM95 of :mod:`pedcert.posture.sizes`; default
+  AM50, today's model), the row scaled to the size; not with ``--posture-file``, which names its own;
 - the boundary conditions: ``--friction``, ``--ground-friction`` (0 to 2), ``--t-end-ms`` (0 to 1000),
   ``--dt-ms`` (0.001 to 2, the integrator's range), ``--stop-after-head-impact-ms`` (>= 0).
 
@@ -21,9 +23,10 @@ import argparse
 import math
 from dataclasses import dataclass
 
+from pedcert.errors import PedcertError
 from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.vehicle import CATEGORIES
-from pedcert.posture import parse_posture_id
+from pedcert.posture import DEFAULT_SIZE, SIZE_NAMES, get_size, parse_posture_id
 
 __all__ = ["MAX_SPEED_KMH", "CaseOptions", "add_case_options", "case_options"]
 
@@ -55,6 +58,8 @@ class CaseOptions:
         Integrator time step [ms]; None for the integrator's default.
     stop_after_head_impact_ms : float | None
         End each run this long [ms] after the first head contact; None to run to ``t_end_ms``.
+    size : str
+        Pedestrian size (:data:`pedcert.posture.SIZE_NAMES`), AM50 unless ``--size`` says otherwise.
     """
 
     vehicles: tuple[str, ...]
@@ -67,16 +72,18 @@ class CaseOptions:
     t_end_ms: float
     dt_ms: float | None
     stop_after_head_impact_ms: float | None
+    size: str = DEFAULT_SIZE
 
     @property
     def posture_label(self) -> str:
-        """``THUMS:3`` for a table row, the file name for a posture file."""
+        """``THUMS:3`` for a table row (``THUMS:3 AM95`` for a size but AM50), the file name for a file."""
         if self.posture is not None:
-            return f"{self.posture[0]}:{self.posture[1]}"
+            label = f"{self.posture[0]}:{self.posture[1]}"
+            return label if self.size == DEFAULT_SIZE else f"{label} {self.size}"
         return str(self.posture_file).replace("\\", "/").rsplit("/", 1)[-1]
 
 
-def add_case_options(parser: argparse.ArgumentParser, *, several: bool = False) -> None:
+def add_case_options(parser: argparse.ArgumentParser, *, several: bool = False, size: bool = True) -> None:
     """Add the case options to a command's parser, in one group.
 
     Parameters
@@ -86,6 +93,8 @@ def add_case_options(parser: argparse.ArgumentParser, *, several: bool = False) 
     several
         The command runs several vehicles and speeds (``--vehicles``, ``--speeds-kmh``, default all four
         categories at 30, 40, 50 km/h) instead of one (``--vehicle FC``, ``--speed-kmh 40``).
+    size
+        Add ``--size`` (a command that runs several sizes itself, ``pedcert hct-wad``, leaves it out).
     """
     group = parser.add_argument_group("case (procedure section 4 defaults)")
     names = ", ".join(CATEGORIES)
@@ -125,6 +134,14 @@ def add_case_options(parser: argparse.ArgumentParser, *, several: bool = False) 
         default=None,
         help="model of a bare --posture ID (older spelling: --model THUMS --posture 3)",
     )
+    if size:
+        group.add_argument(
+            "--size",
+            default=None,
+            metavar="SIZE",
+            help=f"pedestrian size, {', '.join(SIZE_NAMES)} (default {DEFAULT_SIZE}, the calibrated model); "
+            "the posture row is scaled to it",
+        )
     group.add_argument(
         "--friction", type=float, default=0.3, help="pedestrian-vehicle friction, 0-2 (default 0.3)"
     )
@@ -159,6 +176,22 @@ def _posture(args: argparse.Namespace) -> tuple[str, int] | None:
     return model, number
 
 
+def _size(args: argparse.Namespace) -> str:
+    given = getattr(args, "size", None)
+    if given is None:
+        return DEFAULT_SIZE
+    try:
+        name = get_size(given).name
+    except PedcertError as error:
+        raise ImpactInputError(f"--size: {error}") from None
+    if args.posture_file is not None:
+        raise ImpactInputError(
+            f"--posture-file {args.posture_file} names its own pedestrian: drop --size {given}, or give "
+            "--posture MODEL:ID with --size"
+        )
+    return name
+
+
 def _finite(
     name: str, value: float, low: float, high: float, unit: str, example: str, *, above: bool = False
 ) -> float:
@@ -175,8 +208,8 @@ def case_options(args: argparse.Namespace) -> CaseOptions:
     Raises
     ------
     ImpactInputError
-        A value outside the range its option's help states, or a posture not of the form MODEL:ID (the
-        message names the option, the value and an example).
+        A value outside the range its option's help states, a posture not of the form MODEL:ID, an unknown
+        size or a size with a posture file (the message names the option, the value and an example).
     """
     several = hasattr(args, "vehicles")
     vehicles = tuple(args.vehicles) if several else (args.vehicle,)
@@ -205,4 +238,5 @@ def case_options(args: argparse.Namespace) -> CaseOptions:
         t_end_ms=_finite("--t-end-ms", args.t_end_ms, 0.0, 1000.0, "ms", "250 ms covers HCT", above=True),
         dt_ms=dt,
         stop_after_head_impact_ms=stop,
+        size=_size(args),
     )

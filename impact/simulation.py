@@ -85,12 +85,22 @@ class HeadImpactWarning(UserWarning):
     """The head did not touch the vehicle before the end time."""
 
 
-def default_joint_resistance() -> JointResistance:
-    """Passive joint resistance with the calibrated factors of :data:`CALIBRATION`."""
-    return JointResistance(
+def default_joint_resistance(pedestrian: Any = None) -> JointResistance:
+    """Passive joint resistance with the calibrated factors of :data:`CALIBRATION`.
+
+    With a ``pedestrian`` (a :class:`pedcert.posture.Pedestrian`), the law is scaled to its size by geometric
+    similitude (:meth:`JointResistance.scaled` with :func:`pedcert.posture.sizes.joint_length_scale`: stature
+    over the AM50's 1.80 m; exactly 1, the calibrated law itself, for the published model).
+    """
+    law = JointResistance(
         stiffness_scale=float(CALIBRATION["joint_stiffness_scale"]["value"]),
         damping_scale=float(CALIBRATION["joint_damping_scale"]["value"]),
     )
+    if pedestrian is None:
+        return law
+    from pedcert.posture.sizes import joint_length_scale
+
+    return law.scaled(joint_length_scale(pedestrian))
 
 
 def _resample(time_raw: np.ndarray, values: np.ndarray, time_out: np.ndarray) -> np.ndarray:
@@ -139,7 +149,8 @@ def simulate(
     dt
         Integrator time step [s]; None for :data:`DEFAULT_DT`.
     joint_resistance
-        Passive joint resistance; None for the calibrated default.
+        Passive joint resistance; None for the calibrated default scaled to the pedestrian's size
+        (:func:`default_joint_resistance`); a law given here is used as it is.
     gravity
         Gravity on.
     stop_after_head_impact
@@ -193,7 +204,7 @@ def simulate(
     placement = place_pedestrian(system, np.asarray(posture.q), vehicle)
     v0 = np.zeros(system.model.nv)
     v0[system.iv_vehicle] = speed
-    law = default_joint_resistance() if joint_resistance is None else joint_resistance
+    law = default_joint_resistance(posture.pedestrian) if joint_resistance is None else joint_resistance
     joints = law.bind(system.model, placement.q)
     start = _time.perf_counter()
     raw = integrate(

@@ -1,10 +1,18 @@
 """The generic vehicle (GV): midsection profile, structural regions, test mass, one degree of freedom along x.
 
 A GV is read from a TOML file of the schema of ``data/gv_profiles.toml`` (the four categories FC, MPV, RDS,
-SUV are embedded): per category a table with ``name``, ``test_mass_kg`` and ``knots = [[x_mm, z_mm,
-tangent_deg], ...]``, and a ``regions`` list (top level, or per category) naming the structural region of
-each segment. The midsection is a G1 cubic Bezier chain (:class:`~pedcert.impact.bezier.BezierProfile`),
-extruded laterally over ``half_width`` each side of the centreline.
+SUV are embedded): per category a table with ``name``, ``test_mass_kg``, optionally ``half_width_mm``, and
+the midsection in one of two forms, with a ``regions`` list (top level, or per category) naming the
+structural region of each segment:
+
+- ``knots = [[x_mm, z_mm, tangent_deg], ...]``: a G1 cubic Bezier chain
+  (:class:`~pedcert.impact.bezier.BezierProfile`), one segment per pair of consecutive knots;
+- ``points = [[x_mm, z_mm], ...]``: a polyline (:class:`~pedcert.impact.bezier.PolylineProfile`), one
+  straight segment per pair of consecutive points, for example the cut of an FE deck's outer surface that
+  ``pedcert vehicle import`` writes (:mod:`pedcert.impact.vehicle_import`).
+
+The impact engine treats both forms the same. The midsection is extruded laterally over ``half_width`` each
+side of the centreline.
 
 Foam-backed regions (spoiler, bumper, grill, bonnet_leading_edge, bonnet) get the GV layer model of
 :mod:`pedcert.corridors` with the published parameters by default, or fitted ones
@@ -28,8 +36,9 @@ from typing import Any
 import numpy as np
 
 from pedcert.corridors import published_parameters
-from pedcert.impact.bezier import BezierProfile, ProfileDistance
+from pedcert.impact.bezier import BezierProfile, PolylineProfile, ProfileDistance
 from pedcert.impact.errors import ImpactInputError
+from pedcert.impact.wad import taut_wad
 
 __all__ = ["CATEGORIES", "FOAM_REGIONS", "RIGID_REGIONS", "GenericVehicle"]
 
@@ -59,8 +68,8 @@ class GenericVehicle:
         Descriptive name.
     test_mass : float
         Test mass [kg]: median kerb mass of the category + 150 kg; the mass of the 1-DoF vehicle body.
-    profile : BezierProfile
-        Midsection (x, z) [m].
+    profile : BezierProfile | PolylineProfile
+        Midsection (x, z) [m]: a Bezier chain or a polyline (one interface, :mod:`pedcert.impact.bezier`).
     regions : tuple[str, ...]
         Structural region of each profile segment.
     half_width : float
@@ -75,7 +84,7 @@ class GenericVehicle:
     category: str
     name: str
     test_mass: float
-    profile: BezierProfile
+    profile: BezierProfile | PolylineProfile
     regions: tuple[str, ...]
     half_width: float = DEFAULT_HALF_WIDTH
     foam: Mapping[str, Any] | None = field(default=None, compare=False)
@@ -85,7 +94,7 @@ class GenericVehicle:
         if len(self.regions) != self.profile.n_segments:
             raise ImpactInputError(
                 f"vehicle {self.category}: {len(self.regions)} regions for {self.profile.n_segments} "
-                "profile segments; give one region per segment (knots - 1)"
+                "profile segments; give one region per segment (knots - 1, or points - 1)"
             )
         known = FOAM_REGIONS + RIGID_REGIONS
         for i, region in enumerate(self.regions):
@@ -125,7 +134,10 @@ class GenericVehicle:
 
     @classmethod
     def from_toml(cls, path: str | Path, category: str) -> GenericVehicle:
-        """Read category ``category`` from a TOML file of the ``gv_profiles.toml`` schema (mm, deg, kg)."""
+        """Read category ``category`` from a TOML file of the ``gv_profiles.toml`` schema (mm, deg, kg).
+
+        The table gives the midsection as Bezier ``knots`` or as polyline ``points`` (module docstring).
+        """
         path = Path(path)
         try:
             document = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -156,29 +168,47 @@ class GenericVehicle:
             raise ImpactInputError(
                 f"{where}: 'regions' must be a list of region names (top level or per table)"
             )
-        for key in ("test_mass_kg", "knots"):
-            if key not in table:
-                raise ImpactInputError(f"{where}: missing key {key!r}")
+        if "test_mass_kg" not in table:
+            raise ImpactInputError(f"{where}: missing key 'test_mass_kg'")
+        forms = [key for key in ("knots", "points") if key in table]
+        if len(forms) != 1:
+            raise ImpactInputError(
+                f"{where}: give the midsection as either 'knots' (Bezier: [[x_mm, z_mm, tangent_deg], ...]) "
+                f"or 'points' (polyline: [[x_mm, z_mm], ...]), "
+                + ("not both" if forms else "found neither (missing key 'knots')")
+            )
         try:
             mass = float(table["test_mass_kg"])
         except (TypeError, ValueError):
             raise ImpactInputError(
                 f"{where}: test_mass_kg must be a number, got {table['test_mass_kg']!r}"
             ) from None
-        knots = table["knots"]
+        form = forms[0]
+        columns, what = (3, "[x_mm, z_mm, tangent_deg]") if form == "knots" else (2, "[x_mm, z_mm]")
+        item = "knot" if form == "knots" else "point"
+        given = table[form]
         rows = []
-        for i, row in enumerate(knots if isinstance(knots, list) else [None]):
-            if not (isinstance(row, list) and len(row) == 3 and all(isinstance(v, int | float) for v in row)):
-                raise ImpactInputError(f"{where}: knot {i} must be [x_mm, z_mm, tangent_deg], got {row!r}")
+        for i, row in enumerate(given if isinstance(given, list) else [None]):
+            if not (
+                isinstance(row, list)
+                and len(row) == columns
+                and all(isinstance(v, int | float) and not isinstance(v, bool) for v in row)
+            ):
+                raise ImpactInputError(f"{where}: {item} {i} must be {what}, got {row!r}")
             rows.append([float(v) for v in row])
         data = np.array(rows)
         if len(data) < 2:
-            raise ImpactInputError(f"{where}: need at least 2 knots, got {len(data)}")
+            raise ImpactInputError(f"{where}: need at least 2 {form}, got {len(data)}")
         if np.any(data[:, 1] < 0):
             i = int(np.argmin(data[:, 1]))
-            raise ImpactInputError(f"{where}: knot {i} lies below the ground (z_mm = {data[i, 1]})")
+            raise ImpactInputError(f"{where}: {item} {i} lies below the ground (z_mm = {data[i, 1]})")
         try:
-            profile = BezierProfile(knots=data[:, :2] * 1e-3, tangents=np.radians(data[:, 2]))
+            if form == "knots":
+                profile: BezierProfile | PolylineProfile = BezierProfile(
+                    knots=data[:, :2] * 1e-3, tangents=np.radians(data[:, 2])
+                )
+            else:
+                profile = PolylineProfile(points=data * 1e-3)
         except ImpactInputError as error:
             raise ImpactInputError(f"{where}: {error}") from None
         try:
@@ -246,11 +276,9 @@ class GenericVehicle:
         return self.profile.distance(points_xz)
 
     def wrap_around_distance(self, point_xz: np.ndarray) -> float:
-        """Wrap-around distance WAD [m] of a point on (or near) the front, measured from the ground.
+        """Wrap-around distance WAD [m] of a point on (or near) the front, as Euro NCAP measures it.
 
-        WAD = height of the lowest knot above ground (the tape runs vertically from the ground to the spoiler
-        bottom) + arc length along the profile to the closest point (*project assumption*: the tape follows
-        the convex outer profile of the midsection).
+        The length of a taut tape in the vertical longitudinal plane from the ground below the front face
+        over the profile to the point, spanning its concave parts (:func:`pedcert.impact.wad.taut_wad`).
         """
-        d = self.profile.distance(np.asarray(point_xz, dtype=float).reshape(1, 2))
-        return float(self.profile.knots[0, 1] + d.arclength[0])
+        return taut_wad(self, point_xz)

@@ -34,7 +34,9 @@ SUBSYSTEM_CLIS: tuple[str, ...] = (
     "pedcert.corridors.cli",
     "pedcert.posture.cli",
     "pedcert.impact.cli",
+    "pedcert.impact.vehicle_cli",
     "pedcert.procedure.cli",
+    "pedcert.procedure.hct_wad_cli",
 )
 
 

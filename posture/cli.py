@@ -7,8 +7,12 @@
     pedcert posture --all -o postures/          # all 14 rows of the table, one line of worst residuals each
     pedcert posture --targets mine.csv -o out   # a user's table with the same columns (mm, deg)
 
-Options ``--stature-m`` and ``--mass-kg`` rescale the model through example-robot-data-loaders; ``--fix-scale
-GROUP=FACTOR`` holds a segment-length factor, ``--no-scaling`` holds them all at 1.
+Options ``--stature-m`` and ``--mass-kg`` rescale the model through example-robot-data-loaders (with
+``--scale-targets`` the rows' lengths follow the stature,
+:func:`pedcert.posture.sizes.scale_targets_to_stature`);
+``--size 6YO|AF05|AM50|AM95`` positions a pedestrian size to the rows scaled to it
+(:mod:`pedcert.posture.sizes`); ``--fix-scale GROUP=FACTOR`` holds a segment-length factor, ``--no-scaling``
+holds them all at 1.
 
 Every option is checked before the solve starts, the output paths too (a folder where a file is expected, a
 path through a file, a folder that may not be written): a mistake costs no computation. One row writes its
@@ -49,6 +53,14 @@ from pedcert.posture.pedestrian import (
 )
 from pedcert.posture.plot import plot_posture
 from pedcert.posture.result import PostureResult
+from pedcert.posture.sizes import (
+    DEFAULT_SIZE,
+    SIZE_NAMES,
+    get_size,
+    scale_targets_to_stature,
+    size_pedestrian,
+    size_targets,
+)
 from pedcert.posture.solver import SolverOptions, solve_posture
 from pedcert.posture.targets import (
     PostureTargets,
@@ -113,6 +125,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         metavar="KG",
         help=f"rescale the pedestrian to this mass, {_range(MASS_RANGE_KG)} kg",
+    )
+    parser.add_argument(
+        "--scale-targets",
+        action="store_true",
+        help="with --stature-m: scale the rows' lengths by the stature over the model's 1.80 m (geometric)",
+    )
+    parser.add_argument(
+        "--size",
+        metavar="SIZE",
+        help=f"pedestrian size, {', '.join(SIZE_NAMES)}: its model, and the rows scaled to it (not with "
+        "--stature-m, --mass-kg)",
     )
     parser.add_argument(
         "-o",
@@ -196,6 +219,14 @@ def _check_options(args: argparse.Namespace) -> None:
     )
     _check_range("--stature-m", args.stature_m, *STATURE_RANGE_M, "a stature in m")
     _check_range("--mass-kg", args.mass_kg, *MASS_RANGE_KG, "a mass in kg")
+    if args.size is not None:
+        get_size(args.size)
+        if args.stature_m is not None or args.mass_kg is not None:
+            raise PostureInputError(
+                f"--size {args.size} sets the stature and mass: drop --stature-m and --mass-kg"
+            )
+    if args.scale_targets and args.stature_m is None:
+        raise PostureInputError("--scale-targets scales the rows to --stature-m: give --stature-m too")
     if args.id is not None and args.id < 1:
         raise PostureInputError(
             f"--id {args.id} is out of range: posture numbers start at 1 (1 to 11 for THUMS, 1 to 3 for "
@@ -401,7 +432,13 @@ def _run(args: argparse.Namespace) -> int:
     options = SolverOptions(tolerance_mm=args.tolerance_mm, tolerance_deg=args.tolerance_deg)
     rows = _rows(args)
     outputs = _outputs(args, rows)  # before the model is loaded and the rows solved (seconds)
-    pedestrian = Pedestrian.load(args.stature_m, args.mass_kg)
+    if args.size is not None and get_size(args.size).name != DEFAULT_SIZE:
+        rows = tuple(size_targets(args.size, row) for row in rows)
+        pedestrian = size_pedestrian(args.size)
+    else:
+        if args.scale_targets:
+            rows = tuple(scale_targets_to_stature(row, args.stature_m) for row in rows)
+        pedestrian = Pedestrian.load(args.stature_m, args.mass_kg)
     if len(rows) == 1:
         result = solve_posture(rows[0], pedestrian, fixed_scale_factors=fixed, options=options)
         print(result.table())

@@ -14,6 +14,13 @@ stretched body's frame (child joint placements, landmark offsets, collision prim
 mass) has that component multiplied by the factor; the rotational inertia is that of the mass distribution
 stretched the same way (mass unchanged): ``C = tr(I)/2 E - I``, ``C' = S C S``, ``I' = tr(C') E - C'`` with
 ``S = diag(1, s, 1)`` (for y).
+
+A named pedestrian size (:mod:`pedcert.posture.sizes`) is built by :meth:`Pedestrian.from_loader`: the loader
+at the size's stature, mass and gender, then a :class:`BodyAdjustment` of the loaded (adult-proportioned)
+model before any landmark or primitive is derived from it: segment masses redistributed by
+:data:`MASS_GROUPS` (total mass kept), the cranium scaled isotropically about the skull base, and base
+segment proportions (the factors of :data:`SCALE_GROUPS`, applied once, like a stretch, to the model the
+inverse kinematics then scales within its usual bounds).
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 import pinocchio as pin
@@ -30,11 +38,14 @@ from pedcert.posture.errors import PostureInputError
 from pedcert.posture.landmarks import LANDMARK_NAMES, LandmarkDefinition, landmark_definitions
 
 __all__ = [
+    "GENDERS",
+    "MASS_GROUPS",
     "MASS_RANGE_KG",
     "SCALE_AXES",
     "SCALE_FACTOR_LIMITS",
     "SCALE_GROUPS",
     "STATURE_RANGE_M",
+    "BodyAdjustment",
     "Pedestrian",
     "stretch_matrix",
 ]
@@ -59,11 +70,86 @@ MASS_RANGE_KG: tuple[float, float] = (30.0, 150.0)
 #: Defaults of HumanLoader when one of stature and mass is given [m], [kg].
 _LOADER_STATURE_M = 1.80
 _LOADER_MASS_KG = 74.712
+#: The loader's anthropometric tables (Dumas 2007; de Leva 1996 for abdomen and thorax): male, female.
+GENDERS: tuple[str, ...] = ("m", "f")
+
+#: Segment-mass groups: the segment partition of the Hybrid III data pages (NHTSA; head, neck, upper and
+#: lower torso, upper arms, lower arms with hands, upper legs, lower legs with feet) mapped onto the bodies
+#: of the model (the joints carrying them). The model's head body carries the neck, so ``head`` is HIII head +
+#: neck; the clavicles belong to the upper torso, the pelvis to the lower torso.
+MASS_GROUPS: dict[str, tuple[str, ...]] = {
+    "head": ("middle_cervical_Y",),
+    "upper_torso": ("middle_thoracic_Y", "right_clavicle_joint_X", "left_clavicle_joint_X"),
+    "lower_torso": ("middle_lumbar_X", "root_joint"),
+    "upper_arm": ("right_shoulder_Y", "left_shoulder_Y"),
+    "forearm_hand": ("right_elbow_Y", "left_elbow_Y", "right_wrist_X", "left_wrist_X"),
+    "thigh": ("right_hip_Y", "left_hip_Y"),
+    "shank_foot": ("right_knee_Z", "left_knee_Z", "right_ankle_X", "left_ankle_X"),
+}
+#: The head mesh of the model (the cranium; ``middle_head_1`` is the neck).
+_HEAD_MESH = "middle_head_0"
+_HEAD_JOINT = "middle_cervical_Y"
+
+
+@dataclass(frozen=True)
+class BodyAdjustment:
+    """How a pedestrian departs from the loader's adult proportions (applied once, before the IK).
+
+    Built by :mod:`pedcert.posture.sizes` from the anthropometry of a named size; the identity (all
+    defaults) leaves the loaded model as it is.
+
+    Attributes
+    ----------
+    mass_factors : Mapping[str, float]
+        Factor on the mass (and rotational inertia) of every body of a :data:`MASS_GROUPS` group [-]; all
+        masses are then renormalised to the loaded total, so only the distribution changes.
+    head_scale : float
+        Isotropic scale of the cranium about the skull base (the bottom centre of the head mesh's bounds):
+        head mesh bounds, head collision sphere (centre and radius), head centre of mass; the head body's
+        rotational inertia scales by ``head_scale ** 2`` (the neck below the skull base is unchanged).
+    proportions : Mapping[str, float]
+        Base segment-length factors by :data:`SCALE_GROUPS` group, within :data:`SCALE_FACTOR_LIMITS`,
+        applied with the stretch of the module docstring; the IK's factors then apply on top of them.
+    total_mass_kg : float | None
+        Total mass the segment masses are renormalised to [kg] (the loader rounds every segment mass to
+        10 g and does not rescale the clavicles); None keeps the loaded total.
+    """
+
+    mass_factors: Mapping[str, float] = field(default_factory=dict)
+    head_scale: float = 1.0
+    proportions: Mapping[str, float] = field(default_factory=dict)
+    total_mass_kg: float | None = None
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.mass_factors) - set(MASS_GROUPS))
+        if unknown:
+            raise PostureInputError(
+                f"unknown mass group(s) {unknown}; the mass groups are {sorted(MASS_GROUPS)}"
+            )
+        for group, value in self.mass_factors.items():
+            if not (np.isfinite(value) and 0.2 <= value <= 5.0):
+                raise PostureInputError(
+                    f"mass factor {group}={value!r} is outside 0.2 to 5 (a ratio of segment mass fractions)"
+                )
+        if not (np.isfinite(self.head_scale) and 0.5 <= self.head_scale <= 2.0):
+            raise PostureInputError(f"head_scale={self.head_scale!r} is outside 0.5 to 2")
+        if self.total_mass_kg is not None and not (
+            np.isfinite(self.total_mass_kg) and self.total_mass_kg > 0
+        ):
+            raise PostureInputError(f"total_mass_kg={self.total_mass_kg!r} must be a positive number")
+        _check_factors(self.proportions)
+        object.__setattr__(
+            self, "mass_factors", MappingProxyType({k: float(v) for k, v in self.mass_factors.items()})
+        )
+        object.__setattr__(
+            self, "proportions", MappingProxyType({k: float(v) for k, v in self.proportions.items()})
+        )
+        object.__setattr__(self, "head_scale", float(self.head_scale))
 
 
 @dataclass(frozen=True)
 class _Loaded:
-    """What the loader gives, cached per (stature, mass): the model and the visual meshes' bounds."""
+    """What the loader gives, cached per (stature, mass, gender): the model and the meshes' bounds."""
 
     model: pin.Model
     mesh_bounds: dict[str, tuple[str, np.ndarray, np.ndarray]]
@@ -99,17 +185,60 @@ def _reference_mesh_scales() -> dict[str, np.ndarray]:
 
 
 @functools.cache
-def _load(stature_m: float | None, mass_kg: float | None) -> _Loaded:
+def _load(stature_m: float | None, mass_kg: float | None, gender: str = "m") -> _Loaded:
     from example_robot_data.robots_loader import HumanLoader
 
-    if stature_m is None and mass_kg is None:
+    if stature_m is None and mass_kg is None and gender == "m":
         robot = HumanLoader().robot
     else:
         robot = HumanLoader(
             height=_LOADER_STATURE_M if stature_m is None else stature_m,
             weight=_LOADER_MASS_KG if mass_kg is None else mass_kg,
+            gender=gender,
         ).robot
     return _Loaded(robot.model, _mesh_bounds(robot.visual_model, robot.model))
+
+
+def _adjust_masses(model: pin.Model, factors: Mapping[str, float], total: float | None) -> None:
+    """Multiply the mass and rotational inertia of every body of each group, then renormalise the total.
+
+    The total is ``total`` [kg], or the loaded model's for None.
+    """
+    if total is None:
+        total = sum(inertia.mass for inertia in model.inertias)
+    for group, factor in factors.items():
+        for joint in MASS_GROUPS[group]:
+            j = model.getJointId(joint)
+            inertia = model.inertias[j]
+            model.inertias[j] = pin.Inertia(inertia.mass * factor, inertia.lever, inertia.inertia * factor)
+    ratio = total / sum(inertia.mass for inertia in model.inertias)
+    for j in range(model.njoints):
+        inertia = model.inertias[j]
+        model.inertias[j] = pin.Inertia(inertia.mass * ratio, inertia.lever, inertia.inertia * ratio)
+
+
+def _adjust_head(model: pin.Model, bounds: dict, scale: float) -> None:
+    """Scale the cranium isotropically about the skull base: mesh bounds, centre of mass, inertia."""
+    joint, lo, hi = bounds[_HEAD_MESH]
+    base = np.array([0.5 * (lo[0] + hi[0]), lo[1], 0.5 * (lo[2] + hi[2])])
+    bounds[_HEAD_MESH] = (joint, base + scale * (lo - base), base + scale * (hi - base))
+    j = model.getJointId(_HEAD_JOINT)
+    inertia = model.inertias[j]
+    model.inertias[j] = pin.Inertia(
+        inertia.mass, base + scale * (inertia.lever - base), inertia.inertia * scale**2
+    )
+
+
+def _adjusted(loaded: _Loaded, adjustment: BodyAdjustment | None) -> tuple[pin.Model, dict]:
+    """Copy of the loaded model and mesh bounds with the mass and head parts of ``adjustment`` applied."""
+    model = pin.Model(loaded.model)
+    bounds = dict(loaded.mesh_bounds)
+    if adjustment is not None:
+        if adjustment.mass_factors or adjustment.total_mass_kg is not None:
+            _adjust_masses(model, adjustment.mass_factors, adjustment.total_mass_kg)
+        if adjustment.head_scale != 1.0:
+            _adjust_head(model, bounds, adjustment.head_scale)
+    return model, bounds
 
 
 def stretch_matrix(factor: float, axis: int = 1) -> np.ndarray:
@@ -146,6 +275,37 @@ def _stretch_plan(
             )
             plan.append((group, body, children, frames))
     return tuple(plan)
+
+
+def _stretched_primitives(
+    base: pin.Model, primitives: tuple[CollisionPrimitive, ...], factors: Mapping[str, float]
+) -> tuple[CollisionPrimitive, ...]:
+    """Stretch every collision primitive with the body it is attached to (see :func:`stretch_primitive`)."""
+    frame_group = {}
+    for group, joints in SCALE_GROUPS.items():
+        for name in joints:
+            frame_group[base.getJointId(name)] = (factors[group], SCALE_AXES[group])
+    return tuple(
+        stretch_primitive(p, *frame_group.get(base.frames[p.frame_id].parentJoint, (1.0, 1)))
+        for p in primitives
+    )
+
+
+def _stretched_definitions(
+    definitions: tuple[LandmarkDefinition, ...], factors: Mapping[str, float]
+) -> tuple[LandmarkDefinition, ...]:
+    """Landmark definitions with the offsets of stretched bodies stretched the same way."""
+    joint_group = {name: group for group, joints in SCALE_GROUPS.items() for name in joints}
+    out = []
+    for definition in definitions:
+        group = joint_group.get(definition.joint)
+        if group is None or factors[group] == 1.0:
+            out.append(definition)
+            continue
+        offset = definition.offset.copy()
+        offset[SCALE_AXES[group]] *= factors[group]
+        out.append(LandmarkDefinition(definition.name, definition.joint, offset, definition.description))
+    return tuple(out)
 
 
 def _stretched_model(base: pin.Model, factors: Mapping[str, float]) -> pin.Model:
@@ -210,6 +370,11 @@ class Pedestrian:
         Stature the loader rescaled the model to [m]; None for the published model (1.80 m).
     mass_kg : float | None
         Mass the loader rescaled the model to [kg]; None for the published model (74.7 kg).
+    gender : str
+        Anthropometric table of the loader, "m" or "f" (:data:`GENDERS`).
+    size : str | None
+        Name of the pedestrian size of :mod:`pedcert.posture.sizes` the model was built for (with its
+        :class:`BodyAdjustment` applied to ``base_model``); None for a model of :meth:`load`.
     landmark_definitions : tuple[LandmarkDefinition, ...]
         Body and offset of every landmark on the unstretched model.
     base_model : pin.Model
@@ -225,6 +390,8 @@ class Pedestrian:
     collision_primitives: tuple[CollisionPrimitive, ...]
     stature_m: float | None = None
     mass_kg: float | None = None
+    gender: str = "m"
+    size: str | None = None
     landmark_definitions: tuple[LandmarkDefinition, ...] = ()
     base_model: pin.Model = field(default=None, repr=False)  # type: ignore[assignment]
     base_primitives: tuple[CollisionPrimitive, ...] = field(default=(), repr=False)
@@ -253,13 +420,70 @@ class Pedestrian:
                 raise PostureInputError(
                     f"{label}={value!r} is outside {lo} to {hi}; pass a value in that range"
                 )
-        loaded = _load(
-            None if stature_m is None else float(stature_m), None if mass_kg is None else float(mass_kg)
+        stature = None if stature_m is None else float(stature_m)
+        mass = None if mass_kg is None else float(mass_kg)
+        return cls._assemble(_load(stature, mass), stature, mass, "m", None, None)
+
+    @classmethod
+    def from_loader(
+        cls,
+        stature_m: float,
+        mass_kg: float,
+        *,
+        gender: str = "m",
+        adjustment: BodyAdjustment | None = None,
+        size: str | None = None,
+    ) -> Pedestrian:
+        """Load the loader's model at a stature, mass and gender, with a body adjustment (a named size).
+
+        The constructor of :mod:`pedcert.posture.sizes`: unlike :meth:`load` it accepts statures below
+        :data:`STATURE_RANGE_M` (the 6-year-old) and the loader's female table.
+
+        Parameters
+        ----------
+        stature_m, mass_kg : float
+            Stature [m] and mass [kg] the loader rescales to (positive, finite).
+        gender : str
+            "m" or "f": the loader's anthropometric table.
+        adjustment : BodyAdjustment, optional
+            Masses, head size and base proportions to apply to the loaded model.
+        size : str, optional
+            Name of the size, kept on the pedestrian (and in posture files) to rebuild it.
+
+        Raises
+        ------
+        PostureInputError
+            For a non-positive stature or mass or an unknown gender.
+        """
+        for label, value in (("stature_m", stature_m), ("mass_kg", mass_kg)):
+            if not (np.isfinite(value) and value > 0):
+                raise PostureInputError(f"{label}={value!r} must be a positive number")
+        if gender not in GENDERS:
+            raise PostureInputError(f"gender {gender!r} is not one of the loader's tables {list(GENDERS)}")
+        return cls._assemble(
+            _load(float(stature_m), float(mass_kg), gender),
+            float(stature_m),
+            float(mass_kg),
+            gender,
+            adjustment,
+            size,
         )
-        base = pin.Model(loaded.model)
+
+    @classmethod
+    def _assemble(
+        cls,
+        loaded: _Loaded,
+        stature_m: float | None,
+        mass_kg: float | None,
+        gender: str,
+        adjustment: BodyAdjustment | None,
+        size: str | None,
+    ) -> Pedestrian:
+        """Add the landmark frames and collision primitives to a loaded (and adjusted) model."""
+        base, mesh_bounds = _adjusted(loaded, adjustment)
         placements = {base.names[j]: base.jointPlacements[j].translation.copy() for j in range(base.njoints)}
         head_joint = base.getJointId("middle_cervical_Y")
-        definitions = landmark_definitions(placements, base.inertias[head_joint].lever, loaded.mesh_bounds)
+        definitions = landmark_definitions(placements, base.inertias[head_joint].lever, mesh_bounds)
         for definition in definitions:
             joint = base.getJointId(definition.joint)
             parent_frame = base.getFrameId(definition.joint, pin.FrameType.JOINT)
@@ -276,8 +500,14 @@ class Pedestrian:
         for fid, frame in enumerate(base.frames):
             if frame.type == pin.FrameType.BODY:
                 body_frames.setdefault(base.names[frame.parentJoint], fid)
-        primitives = build_primitives(body_frames, placements, loaded.mesh_bounds)
-        return cls._build(base, primitives, {g: 1.0 for g in SCALE_GROUPS}, stature_m, mass_kg, definitions)
+        primitives = build_primitives(body_frames, placements, mesh_bounds)
+        if adjustment is not None and adjustment.proportions:
+            proportions = _check_factors(adjustment.proportions)
+            primitives = _stretched_primitives(base, primitives, proportions)
+            definitions = _stretched_definitions(definitions, proportions)
+            base = _stretched_model(base, proportions)
+        unit = {g: 1.0 for g in SCALE_GROUPS}
+        return cls._build(base, primitives, unit, stature_m, mass_kg, definitions, gender, size)
 
     @classmethod
     def _build(
@@ -288,16 +518,11 @@ class Pedestrian:
         stature_m: float | None,
         mass_kg: float | None,
         definitions: tuple[LandmarkDefinition, ...],
+        gender: str = "m",
+        size: str | None = None,
     ) -> Pedestrian:
         model = _stretched_model(base, factors)
-        frame_group = {}
-        for group, joints in SCALE_GROUPS.items():
-            for name in joints:
-                frame_group[base.getJointId(name)] = (factors[group], SCALE_AXES[group])
-        primitives = tuple(
-            stretch_primitive(p, *frame_group.get(base.frames[p.frame_id].parentJoint, (1.0, 1)))
-            for p in base_primitives
-        )
+        primitives = _stretched_primitives(base, base_primitives, factors)
         return cls(
             model=model,
             data=model.createData(),
@@ -306,6 +531,8 @@ class Pedestrian:
             collision_primitives=primitives,
             stature_m=stature_m,
             mass_kg=mass_kg,
+            gender=gender,
+            size=size,
             landmark_definitions=definitions,
             base_model=base,
             base_primitives=base_primitives,
@@ -329,6 +556,8 @@ class Pedestrian:
             self.stature_m,
             self.mass_kg,
             self.landmark_definitions,
+            self.gender,
+            self.size,
         )
 
     @property

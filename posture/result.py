@@ -279,18 +279,21 @@ class PostureResult:
     def to_dict(self) -> dict[str, object]:
         """Everything in JSON-able form (lengths in mm, angles in deg, q in SI)."""
         pose = self.pelvis_pose()
+        pedestrian: dict[str, object] = {
+            "base": "example-robot-data human (example-robot-data-loaders HumanLoader)",
+            "stature_m": self.pedestrian.stature_m,
+            "mass_kg": self.pedestrian.mass_kg,
+            "total_mass_kg": self.pedestrian.mass,
+            "scale_factors": self.scale_factors,
+        }
+        if self.pedestrian.size is not None:  # a named size (pedcert.posture.sizes), rebuilt by its name
+            pedestrian["size"] = self.pedestrian.size
         return {
             "format": FORMAT,
             "model": self.targets.model,
             "posture_id": self.targets.posture_id,
             "source": self.targets.source,
-            "pedestrian": {
-                "base": "example-robot-data human (example-robot-data-loaders HumanLoader)",
-                "stature_m": self.pedestrian.stature_m,
-                "mass_kg": self.pedestrian.mass_kg,
-                "total_mass_kg": self.pedestrian.mass,
-                "scale_factors": self.scale_factors,
-            },
+            "pedestrian": pedestrian,
             "pose": {
                 "pelvis_position_mm": (pose.translation * 1000.0).tolist(),
                 "pelvis_rotation": pose.rotation.tolist(),
@@ -469,7 +472,13 @@ def _rebuild(doc: dict, source: str) -> PostureResult:
         _field(ped, key, (int, float, type(None)), source, "pedestrian") for key in ("stature_m", "mass_kg")
     )
     factors = _field(ped, "scale_factors", dict, source, "pedestrian")
-    pedestrian = Pedestrian.load(stature, mass).with_scale_factors(
+    if "size" in ped:
+        from pedcert.posture.sizes import size_pedestrian
+
+        built = size_pedestrian(str(_field(ped, "size", str, source, "pedestrian")))
+    else:
+        built = Pedestrian.load(stature, mass)
+    pedestrian = built.with_scale_factors(
         {group: _finite(value, source, f"scale factor {group}") for group, value in factors.items()}
     )
     entries = _field(doc, "targets", dict, source)

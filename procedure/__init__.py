@@ -11,16 +11,19 @@ Modules, one concept each: :mod:`~pedcert.procedure.cases` (one impact case: pos
 worker), :mod:`~pedcert.procedure.sweep` (the resumable case runner on any executor),
 :mod:`~pedcert.procedure.matrix`, :mod:`~pedcert.procedure.sensitivity`,
 :mod:`~pedcert.procedure.uncertainty` (the studies), :mod:`~pedcert.procedure.timehistory` (a model's
-time histories and their import), :mod:`~pedcert.procedure.metrics`, :mod:`~pedcert.procedure.comparison`,
-:mod:`~pedcert.procedure.sources` (the objective comparison), :mod:`~pedcert.procedure.report` (the HTML
-report), :mod:`~pedcert.procedure.plots` (the procedure's figures), :mod:`~pedcert.procedure.demo`
-(``pedcert demo``), :mod:`~pedcert.procedure.cli` (the commands), :mod:`~pedcert.procedure.errors`.
+time histories and their import), :mod:`~pedcert.procedure.fe_results` (LS-DYNA binout and ASCII results),
+:mod:`~pedcert.procedure.metrics`, :mod:`~pedcert.procedure.comparison`, :mod:`~pedcert.procedure.sources`
+(the objective comparison), :mod:`~pedcert.procedure.certify` (``pedcert certify``),
+:mod:`~pedcert.procedure.report` (the HTML report), :mod:`~pedcert.procedure.plots` (the procedure's
+figures), :mod:`~pedcert.procedure.demo` (``pedcert demo``), :mod:`~pedcert.procedure.cli` (the commands),
+:mod:`~pedcert.procedure.errors`.
 
 Dependencies run one way: this package uses :mod:`pedcert.impact`, :mod:`pedcert.posture` and
 :mod:`pedcert.corridors`; none of them imports it.
 """
 
 from pedcert.procedure.cases import CaseRow, CaseSettings, PostureSpec
+from pedcert.procedure.certify import Certification, CertificationCriteria, certification_sections, certify
 from pedcert.procedure.comparison import ModelComparison, compare_responses, comparison_table
 from pedcert.procedure.demo import DemoSettings, run_demo
 from pedcert.procedure.errors import (
@@ -31,6 +34,7 @@ from pedcert.procedure.errors import (
     SweepError,
     SweepInputError,
 )
+from pedcert.procedure.fe_results import FeMap, open_dyna_source, read_dyna_response, read_fe_map
 from pedcert.procedure.matrix import SPEEDS_KMH, MatrixResult, load_matrix, run_matrix
 from pedcert.procedure.report import Image, Section, Table, Text, write_report
 from pedcert.procedure.sensitivity import SensitivityResult, Variation, parse_variation, run_sensitivity
@@ -47,10 +51,13 @@ __all__ = [
     "Case",
     "CaseRow",
     "CaseSettings",
+    "Certification",
+    "CertificationCriteria",
     "ComparisonInputError",
     "DamagedCaseWarning",
     "DemoSettings",
     "ExecutionSettings",
+    "FeMap",
     "Image",
     "MatrixResult",
     "ModelComparison",
@@ -68,14 +75,19 @@ __all__ = [
     "Text",
     "UncertaintyResult",
     "Variation",
+    "certification_sections",
+    "certify",
     "compare",
     "compare_responses",
     "compare_sources",
     "comparison_table",
     "load_matrix",
     "load_response",
+    "open_dyna_source",
     "open_source",
     "parse_variation",
+    "read_dyna_response",
+    "read_fe_map",
     "read_response_csv",
     "run_demo",
     "run_matrix",

@@ -32,6 +32,7 @@ from pedcert.errors import PedcertError
 from pedcert.impact import CATEGORIES, DEFAULT_DT, GenericVehicle, simulate
 from pedcert.impact.result import RunFolderError, read_summary
 from pedcert.posture import TARGET_COLUMNS, load_posture, posture_targets, solve_posture
+from pedcert.posture.sizes import DEFAULT_SIZE, get_size, size_pedestrian, size_targets
 from pedcert.procedure.errors import ProcedureInputError
 from pedcert.procedure.sweep import Case, ExecutionSettings, SweepResult, run_sweep
 
@@ -75,6 +76,11 @@ class PostureSpec:
     inverse kinematics on the
     worker; or an already solved posture (``posture_json``: the text of ``PostureResult.save_json``), used as
     it is.
+
+    ``size`` names the pedestrian (:data:`pedcert.posture.sizes.SIZE_NAMES`; default AM50, today's model):
+    the row is scaled to the size (:func:`~pedcert.posture.sizes.size_targets`) before the overrides, which
+    are then values for that size, and solved on :func:`~pedcert.posture.sizes.size_pedestrian`. The AM50
+    leaves the params and label as they were, so studies run before sizes existed resume.
     """
 
     model: str = "THUMS"
@@ -82,8 +88,18 @@ class PostureSpec:
     overrides: Mapping[str, float] = field(default_factory=dict)
     released: tuple[str, ...] = ()
     posture_json: str | None = None
+    size: str = DEFAULT_SIZE
 
     def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "size", get_size(self.size).name)
+        except PedcertError as error:
+            raise ProcedureInputError(str(error)) from None
+        if self.posture_json is not None and self.size != DEFAULT_SIZE:
+            raise ProcedureInputError(
+                f"a solved posture names its own pedestrian: give size {self.size} with a posture-table row, "
+                "not with a posture file"
+            )
         if isinstance(self.released, str) or not all(r in TARGET_COLUMNS for r in self.released):
             raise ProcedureInputError(
                 f"released targets {self.released!r} must be names of {list(TARGET_COLUMNS)}, e.g. ('K', 'M')"
@@ -147,15 +163,17 @@ class PostureSpec:
     def validate(self) -> PostureSpec:
         """Check in this process that a table row exists (not on every worker case by case); return self."""
         if self.posture_json is None:
-            targets = posture_targets(self.model, self.posture_id)
+            targets = size_targets(self.size, posture_targets(self.model, self.posture_id))
             if self.overrides:
                 targets.with_values(**self.overrides)
         return self
 
     @property
     def label(self) -> str:
-        """Short name: ``THUMS:3``, ``THUMS:3 P=305mm``."""
+        """Short name: ``THUMS:3``, ``THUMS:3 P=305mm``, ``THUMS:3 AM95`` (the size unless AM50)."""
         base = f"{self.model}:{self.posture_id}"
+        if self.size != DEFAULT_SIZE:
+            base += f" {self.size}"
         extra = " ".join(f"{k}={v:g}" for k, v in sorted(self.overrides.items()))
         if self.released:
             extra += " free " + ",".join(self.released)
@@ -171,8 +189,10 @@ class PostureSpec:
         return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
     def to_params(self) -> dict[str, Any]:
-        """JSON-able form for case params (a solved posture is named by its digest)."""
+        """JSON-able form for case params (a solved posture is named by its digest; no size key for AM50)."""
         params: dict[str, Any] = {"model": self.model, "id": self.posture_id}
+        if self.size != DEFAULT_SIZE:
+            params["size"] = self.size
         if self.overrides:
             params["overrides"] = {k: float(v) for k, v in sorted(self.overrides.items())}
         if self.released:
@@ -333,13 +353,16 @@ def _posture(key: str) -> Any:
             f"(sha256 {spec['sha256'][:12]}...) but its JSON did not reach the worker: "
             "build cases with impact_case(), which carries it"
         )
-    targets = posture_targets(spec["model"], int(spec["id"]))
+    size = spec.get("size", DEFAULT_SIZE)
+    targets = size_targets(size, posture_targets(spec["model"], int(spec["id"])))
     if spec.get("overrides"):
         targets = targets.with_values(**spec["overrides"])
     if spec.get("released"):
         kept = {k: v for k, v in targets.values.items() if k not in spec["released"]}
         targets = type(targets)(kept, targets.model, targets.posture_id, targets.source)
-    return solve_posture(targets)
+    if size == DEFAULT_SIZE:
+        return solve_posture(targets)
+    return solve_posture(targets, size_pedestrian(size))
 
 
 def run_impact_case(params: Mapping[str, Any]) -> Any:

@@ -1,4 +1,4 @@
-"""The procedure commands: ``pedcert matrix``, ``sensitivity``, ``uncertainty``, ``compare`` and ``demo``.
+"""The procedure commands: ``matrix``, ``sensitivity``, ``uncertainty``, ``compare``, ``certify``, ``demo``.
 
 Every multi-case command runs its cases through :mod:`pedcert.procedure.sweep`: a local process pool on all
 cores (``--workers N`` to change), or a Dask cluster with ``--scheduler tcp://HOST:PORT``. Rerunning a command
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import math
 import sys
 import warnings
 from collections.abc import Callable, Iterator
@@ -27,16 +28,17 @@ from typing import Any
 from pedcert.atomic import check_output_file
 from pedcert.impact.options import CaseOptions, add_case_options, case_options
 from pedcert.procedure.cases import CaseSettings, PostureSpec
+from pedcert.procedure.certify import PUBLISHED, CertificationCriteria, certify, parse_band_percent
 from pedcert.procedure.comparison import comparison_table
 from pedcert.procedure.demo import DEMO_PLAN, DemoContext, run_demo
-from pedcert.procedure.errors import ComparisonWarning, DamagedCaseWarning
+from pedcert.procedure.errors import ComparisonInputError, ComparisonWarning, DamagedCaseWarning
 from pedcert.procedure.matrix import run_matrix
 from pedcert.procedure.sensitivity import parse_variation, run_sensitivity
 from pedcert.procedure.sources import compare_sources
 from pedcert.procedure.sweep import ExecutionSettings, SweepResult
 from pedcert.procedure.uncertainty import run_uncertainty
 
-__all__ = ["add_execution_options", "execution_settings", "register", "study_case"]
+__all__ = ["add_execution_options", "add_fe_options", "execution_settings", "register", "study_case"]
 
 
 def add_execution_options(parser: argparse.ArgumentParser) -> None:
@@ -49,6 +51,22 @@ def add_execution_options(parser: argparse.ArgumentParser) -> None:
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def add_fe_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--fe-map`` and ``--fe-pattern`` (LS-DYNA output as one side)."""
+    fe = parser.add_argument_group("LS-DYNA results")
+    fe.add_argument(
+        "--fe-map",
+        metavar="MAP.toml",
+        help="mapping file of the FE model: [units], [nodes] (sensors, vehicle), [contacts], [frame]",
+    )
+    fe.add_argument(
+        "--fe-pattern",
+        metavar="PATTERN",
+        help="where each case's FE result lies below the FE folder, e.g. '{vehicle}_{speed}kmh/binout*' "
+        "(default {vehicle}_{speed}kmh)",
+    )
+
+
 def execution_settings(args: argparse.Namespace) -> ExecutionSettings:
     """Return the execution settings of parsed arguments (see :func:`add_execution_options`), checked."""
     return ExecutionSettings(workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress)
@@ -59,7 +77,7 @@ def study_case(options: CaseOptions) -> tuple[PostureSpec, CaseSettings]:
     if options.posture_file is not None:
         posture = PostureSpec.from_file(options.posture_file)
     else:
-        posture = PostureSpec(*options.posture)
+        posture = PostureSpec(*options.posture, size=options.size)
     extra = {}
     if options.stop_after_head_impact_ms is not None:
         extra["stop_after_head_impact"] = 1e-3 * options.stop_after_head_impact_ms
@@ -152,13 +170,45 @@ def _run_uncertainty(args: argparse.Namespace) -> int:
 
 def _run_compare(args: argparse.Namespace) -> int:
     comparisons = compare_sources(
-        args.reference, args.other, args.output, rate=not args.no_iso, align_on_contact=args.align_on_contact
+        args.reference,
+        args.other,
+        args.output,
+        rate=not args.no_iso,
+        align_on_contact=args.align_on_contact,
+        fe_map=args.fe_map,
+        fe_pattern=args.fe_pattern,
     )
     for comparison in comparisons.values():
         print("\n".join(comparison.lines()))
     print(comparison_table(comparisons).markdown())
     print(f"comparison.json, comparison.md, overlay_*.png in {args.output}")
     return 0
+
+
+def _run_certify(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    for name in ("csv", "md", "json"):
+        check_output_file(out / f"certification.{name}")  # before reading and rating
+    corridor = args.head_corridor_percent
+    if not (math.isfinite(corridor) and 0 < corridor < 100):
+        raise ComparisonInputError(
+            f"--head-corridor-percent {corridor:g} must lie in (0, 100) (SAE J2868: 15)"
+        )
+    criteria = CertificationCriteria(
+        hct_band=parse_band_percent(args.hct_band_percent),
+        head_corridor=corridor / 100.0,
+        iso_minimum=args.iso_min,
+        rate=not args.no_iso,
+        align_on_contact=args.align_on_contact,
+    )
+    result = certify(
+        args.candidate, args.reference, criteria=criteria, fe_map=args.fe_map, fe_pattern=args.fe_pattern
+    )
+    paths = result.write(out)
+    print(result.summary_table().markdown())
+    print(result.verdict())
+    print(f"{', '.join(p.name for p in paths.values())} in {out}")
+    return 0 if result.passed else 1
 
 
 def _run_demo(args: argparse.Namespace) -> int:
@@ -176,7 +226,7 @@ def _run_demo(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``demo``, ``matrix``, ``sensitivity``, ``uncertainty`` and ``compare`` to the command line."""
+    """Add ``demo``, ``matrix``, ``sensitivity``, ``uncertainty``, ``compare`` and ``certify``."""
     demo = subparsers.add_parser(
         "demo",
         help="run the whole procedure on the embedded data and write the outputs",
@@ -235,10 +285,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="objective comparison of two models (HCT, head position vs SAE J2868, ISO/TS 18571)",
         description="Compare B against the reference A. Each is a pedcert run folder, a matrix folder, an FE "
         "result CSV (schema in pedcert.procedure.timehistory) or a folder of CSVs named by case "
-        "(FC_40kmh.csv).",
+        "(FC_40kmh.csv). With --fe-map, B is LS-DYNA output: a binout (file or 'binout*' family), a folder "
+        "with ASCII nodout and rcforc, or a folder of such results, one per case of A, found by --fe-pattern "
+        "(schema of the mapping file in pedcert.procedure.fe_results).",
     )
     compare.add_argument("reference", help="reference model A (run folder, matrix folder or CSV)")
-    compare.add_argument("other", help="model B, compared against A")
+    compare.add_argument("other", help="model B, compared against A (with --fe-map: LS-DYNA output)")
+    add_fe_options(compare)
     compare.add_argument("-o", "--output", default="compare", help="output folder (default compare/)")
     compare.add_argument("--no-iso", action="store_true", help="skip the ISO/TS 18571 ratings (faster)")
     compare.add_argument(
@@ -247,3 +300,50 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="shift B in time so that its first bumper contact falls on A's (FE clocks that start earlier)",
     )
     compare.set_defaults(handler=_with_warnings(_run_compare))
+
+    cert = subparsers.add_parser(
+        "certify",
+        help="certify an HBM's runs against a reference: HCT band, head position, ISO/TS 18571, verdict",
+        description="Certify the candidate HBM's runs (a pedcert matrix, a folder of FE CSVs, or with "
+        "--fe-map LS-DYNA results found per case by --fe-pattern) against the reference: the published "
+        "full-FE HCT that ships with pedcert (published, published:GHBMC; FC only, HCT only) or a "
+        "reference matrix. Per case: HCT and its difference in ms and %, inside the HCT band; head "
+        "position at head impact as % of the head path (SAE J2868); ISO/TS 18571 rating of every sensor "
+        "trajectory. Writes certification.csv, .md, .json; exit code 0 when it passes, 1 when a case fails "
+        "(named), 2 for bad input.",
+    )
+    cert.add_argument("candidate", help="the HBM's runs (folder)")
+    cert.add_argument(
+        "--reference",
+        default=PUBLISHED,
+        help="published[:THUMS|GHBMC] (default published = THUMS) or a reference matrix folder",
+    )
+    cert.add_argument(
+        "-o", "--output", default="certification", help="output folder (default certification/)"
+    )
+    cert.add_argument(
+        "--hct-band-percent",
+        default="-7,3.5",
+        metavar="LOW,HIGH",
+        help="HCT band in %% of the reference HCT (default -7,3.5; write --hct-band-percent=-7,3.5)",
+    )
+    cert.add_argument(
+        "--head-corridor-percent",
+        type=float,
+        default=15.0,
+        help="head position at head impact, %% of the head path (default 15, SAE J2868)",
+    )
+    cert.add_argument(
+        "--iso-min",
+        type=float,
+        default=None,
+        help="smallest ISO/TS 18571 rating of each trajectory, 0-1 (default: ratings reported, not checked)",
+    )
+    cert.add_argument("--no-iso", action="store_true", help="skip the ISO/TS 18571 ratings (faster)")
+    cert.add_argument(
+        "--align-on-contact",
+        action="store_true",
+        help="shift each candidate run in time onto the reference's first bumper contact",
+    )
+    add_fe_options(cert)
+    cert.set_defaults(handler=_with_warnings(_run_certify))

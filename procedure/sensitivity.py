@@ -3,7 +3,10 @@
 ``--vary NAME=VALUES`` (repeatable) names what varies; every other setting stays at the baseline (one at a
 time). Supported names and their values:
 
-- ``posture=THUMS:1-11`` (also ``THUMS:1,3,5`` or ``GHBMC:1-3``): rows of the posture table;
+- ``posture=THUMS:1-11`` (also ``THUMS:1,3,5`` or ``GHBMC:1-3``): rows of the posture table (of the
+  baseline's pedestrian size);
+- ``size=6YO,AF05,AM50,AM95``: pedestrian sizes (:mod:`pedcert.posture.sizes`), the baseline's row scaled to
+  each;
 - ``friction=0.2,0.3,0.4,0.5``: pedestrian-vehicle Coulomb friction [-];
 - ``ground-friction=0.3,0.6,0.9``: pedestrian-ground friction [-];
 - ``dt-ms=0.1,0.05``: the integrator's time step [ms] (numerical sensitivity);
@@ -29,7 +32,8 @@ from pathlib import Path
 from typing import Any
 
 from pedcert.atomic import write_text
-from pedcert.posture import parse_posture_ids
+from pedcert.errors import PedcertError
+from pedcert.posture import parse_posture_ids, parse_sizes
 from pedcert.procedure.cases import (
     CaseSettings,
     PostureSpec,
@@ -65,16 +69,19 @@ class Variation:
     Attributes
     ----------
     name : str
-        ``posture``, ``friction``, ``ground-friction``, ``dt-ms`` or ``option.<simulate keyword>``.
+        ``posture``, ``size``, ``friction``, ``ground-friction``, ``dt-ms`` or ``option.<simulate keyword>``.
     values : tuple
-        The values: :class:`~pedcert.procedure.matrix.PostureSpec` for posture, numbers or text otherwise.
+        The values: :class:`~pedcert.procedure.matrix.PostureSpec` for posture, size names (the baseline's
+        posture at each size once the study resolves them), numbers or text otherwise.
     """
 
     name: str
     values: tuple[Any, ...]
 
     def label(self, value: Any) -> str:
-        """Text of one value for tables and case keys (``THUMS:5``, ``0.2``)."""
+        """Text of one value for tables and case keys (``THUMS:5``, ``AF05``, ``0.2``)."""
+        if self.name == "size":
+            return value.size if isinstance(value, PostureSpec) else str(value)
         return (
             value.label
             if isinstance(value, PostureSpec)
@@ -105,6 +112,11 @@ def parse_variation(text: str) -> Variation:
     if name == "posture":
         model, ids = parse_posture_ids(values_text)
         return Variation("posture", tuple(PostureSpec(model, i) for i in ids))
+    if name == "size":
+        try:
+            return Variation("size", parse_sizes(values_text))
+        except PedcertError as error:
+            raise ProcedureInputError(f"--vary size: {error}") from None
     values = [v for v in (s.strip() for s in values_text.split(",")) if v]
     if not values:
         raise ProcedureInputError(f"--vary {name}= has no values; list them separated by commas")
@@ -121,7 +133,7 @@ def parse_variation(text: str) -> Variation:
             check_options({name.split(".", 1)[1]: value}, f"--vary {name}:")
         return Variation(name, parsed)
     raise ProcedureInputError(
-        f"--vary {name!r} is not a known setting: use posture, friction, ground-friction, dt-ms or "
+        f"--vary {name!r} is not a known setting: use posture, size, friction, ground-friction, dt-ms or "
         "option.<simulate keyword>"
     )
 
@@ -162,7 +174,7 @@ class SensitivityResult:
 def _varied(base: Case, key: str, variation: Variation, value: Any) -> Case:
     params = json.loads(json.dumps(dict(base.params)))
     payload = dict(base.payload)
-    if variation.name == "posture":
+    if isinstance(value, PostureSpec):
         params["posture"] = value.to_params()
         params["posture_label"] = value.label
         payload = value.payload()
@@ -171,6 +183,28 @@ def _varied(base: Case, key: str, variation: Variation, value: Any) -> Case:
     else:
         params["options"][variation.name.split(".", 1)[1]] = value
     return Case(key, params, payload)
+
+
+def _resolved(variation: Variation, base: PostureSpec) -> Variation:
+    """Posture rows at the baseline's size; sizes as the baseline's posture at each size."""
+    if variation.name == "posture":
+        values = tuple(
+            dataclasses.replace(v, size=base.size) if v.posture_json is None else v for v in variation.values
+        )
+        return Variation("posture", values)
+    if variation.name == "size":
+        if base.posture_json is not None:
+            raise ProcedureInputError(
+                "--vary size scales a posture-table row: give --posture MODEL:ID, not a posture file"
+            )
+        return Variation(
+            "size",
+            tuple(
+                v if isinstance(v, PostureSpec) else dataclasses.replace(base, size=v)
+                for v in variation.values
+            ),
+        )
+    return variation
 
 
 def run_sensitivity(
@@ -190,6 +224,7 @@ def run_sensitivity(
     out = Path(out_dir)
     base_posture = (posture or PostureSpec()).validate()
     base_settings = settings or CaseSettings()
+    variations = [_resolved(variation, base_posture) for variation in variations]
     for variation in variations:
         for value in variation.values:
             if isinstance(value, PostureSpec):

@@ -1,9 +1,11 @@
 """What ``pedcert compare`` reads as one side, and the comparison of two sides case by case.
 
 A side is a pedcert run folder, a matrix or study folder (``cases/<key>/``), an FE result CSV, a folder of
-such CSVs named by case (``FC_40kmh.csv``) or an ISO-MME data set (:func:`open_source`).
-:func:`compare_sources` pairs the cases of two sides and writes ``comparison.json``, ``comparison.md`` and
-the overlays.
+such CSVs named by case (``FC_40kmh.csv``) or an ISO-MME data set (:func:`open_source`). With an FE mapping
+file (``fe_map``, ``--fe-map map.toml``) the other side is LS-DYNA output: a binout, a ``binout*`` family, a
+folder with ASCII ``nodout`` and ``rcforc``, or a folder of such results found per case by a pattern
+(:func:`pedcert.procedure.fe_results.open_dyna_source`). :func:`compare_sources` pairs the cases of two
+sides and writes ``comparison.json``, ``comparison.md`` and the overlays.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 from pedcert.atomic import check_output_file, write_text
 from pedcert.procedure.comparison import ModelComparison, compare_responses, comparison_table
 from pedcert.procedure.errors import ComparisonInputError, ComparisonWarning
+from pedcert.procedure.fe_results import FeMap, open_dyna_source
 from pedcert.procedure.plots import plot_overlays
 from pedcert.procedure.timehistory import (
     ModelResponse,
@@ -26,7 +29,7 @@ from pedcert.procedure.timehistory import (
     shift_time,
 )
 
-__all__ = ["compare_sources", "open_source"]
+__all__ = ["compare_sources", "open_sides", "open_source"]
 
 #: A case key: ``<vehicle>_<speed>kmh``, optionally with a suffix (``FC_40kmh``, ``FC_40kmh_baseline``).
 _CASE_KEY = re.compile(r"^([A-Za-z0-9-]+)_(\d+(?:\.\d+)?)kmh(?:_.*)?$")
@@ -72,6 +75,29 @@ def open_source(path: str | Path) -> dict[str, ModelResponse]:
     )
 
 
+def open_sides(
+    reference: str | Path,
+    other: str | Path,
+    *,
+    fe_map: FeMap | str | Path | None = None,
+    fe_pattern: str | None = None,
+) -> tuple[dict[str, ModelResponse], dict[str, ModelResponse]]:
+    """Read the two sides of a comparison.
+
+    ``reference`` is read by :func:`open_source`; ``other`` likewise or, with ``fe_map``, as LS-DYNA output (a
+    folder of results is searched for the reference's cases by ``fe_pattern``, default
+    ``{vehicle}_{speed}kmh``).
+    """
+    a = open_source(reference)
+    if fe_map is None:
+        if fe_pattern is not None:
+            raise ComparisonInputError(
+                "--fe-pattern finds LS-DYNA results and needs the mapping file --fe-map map.toml"
+            )
+        return a, open_source(other)
+    return a, open_dyna_source(other, fe_map, cases=list(a), pattern=fe_pattern)
+
+
 def compare_sources(
     reference: str | Path,
     other: str | Path,
@@ -80,16 +106,20 @@ def compare_sources(
     rate: bool = True,
     plots: bool = True,
     align_on_contact: bool = False,
+    fe_map: FeMap | str | Path | None = None,
+    fe_pattern: str | None = None,
 ) -> dict[str, ModelComparison]:
     """Compare two sides (see :func:`open_source`) case by case and write the outputs to ``out_dir``.
 
     Cases are paired by key; when each side holds exactly one response they are paired whatever their keys.
     Writes ``comparison.json`` (every figure, edge units), ``comparison.md`` (the table) and, with ``plots``,
-    ``overlay_<key>.png``. ``align_on_contact`` shifts each B in time onto A's first bumper contact.
+    ``overlay_<key>.png``. ``align_on_contact`` shifts each B in time onto A's first bumper contact. With
+    ``fe_map`` (a :class:`~pedcert.procedure.fe_results.FeMap` or its file) ``other`` is LS-DYNA output
+    (:func:`open_sides`).
     """
     out = Path(out_dir)
     check_output_file(out / "comparison.json")  # before reading and rating: -o must be a folder one may write
-    a, b = open_source(reference), open_source(other)
+    a, b = open_sides(reference, other, fe_map=fe_map, fe_pattern=fe_pattern)
     if len(a) == 1 and len(b) == 1:
         (key_a, response_a), (key_b, response_b) = next(iter(a.items())), next(iter(b.items()))
         case_a, case_b = _CASE_KEY.match(key_a), _CASE_KEY.match(key_b)

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from pedcert.atomic import write_text
-from pedcert.posture import posture_targets
+from pedcert.posture import posture_targets, size_targets
 from pedcert.procedure.cases import (
     CaseSettings,
     PostureSpec,
@@ -94,7 +94,11 @@ def sample_postures(
     tolerances: PostureTolerances | None = None,
     seed: int = 0,
 ) -> list[PostureSpec]:
-    """Sample ``n`` postures (Latin hypercube) within the tolerances about a posture-table row."""
+    """Sample ``n`` postures (Latin hypercube) within the tolerances about a posture-table row.
+
+    For a pedestrian size other than the AM50 (``base.size``) the row is the size's (its targets scaled,
+    :func:`pedcert.posture.size_targets`) and the heel-to-heel range is scaled as the row's P.
+    """
     from scipy.stats import qmc
 
     if n < 2:
@@ -105,10 +109,14 @@ def sample_postures(
             "posture uncertainty samples about a posture-table row: give MODEL:ID, not a file"
         )
     tolerances = tolerances or PostureTolerances()
-    row = posture_targets(base.model, base.posture_id).edge_values()
+    table_row = posture_targets(base.model, base.posture_id)
+    row = size_targets(base.size, table_row).edge_values()
+    # The heel-to-heel range is the AM50's (procedure section 4): a size takes it scaled as its row's P.
+    stride = row["P"] / table_row.edge_values()["P"] if "P" in row else 1.0
+    heel_low, heel_high = (stride * h for h in tolerances.heel_to_heel_mm)
     names = ["P", *[a for a in tolerances.angle_deg if a in row]]
-    lows = [tolerances.heel_to_heel_mm[0]] + [row[a] - tolerances.angle_deg[a] for a in names[1:]]
-    highs = [tolerances.heel_to_heel_mm[1]] + [row[a] + tolerances.angle_deg[a] for a in names[1:]]
+    lows = [heel_low] + [row[a] - tolerances.angle_deg[a] for a in names[1:]]
+    highs = [heel_high] + [row[a] + tolerances.angle_deg[a] for a in names[1:]]
     unit = qmc.LatinHypercube(d=len(names), seed=seed).random(n)
     values = qmc.scale(unit, lows, np.maximum(highs, np.nextafter(lows, np.inf)))
     released = tuple(r for r in tolerances.released if r in row)
@@ -117,7 +125,7 @@ def sample_postures(
         overrides = {k: round(float(v), 3) for k, v in zip(names, sample, strict=True)}
         if "PR_x" in row:
             overrides["PR_x"] = round(row["PR_x"] * overrides["P"] / row["P"], 3)
-        samples.append(PostureSpec(base.model, base.posture_id, overrides, released=released))
+        samples.append(PostureSpec(base.model, base.posture_id, overrides, released=released, size=base.size))
     return samples
 
 

@@ -85,7 +85,8 @@ def test_wrap_around_distance_starts_at_the_ground():
     first = vehicle.profile.knots[0]
     assert vehicle.wrap_around_distance(first) == pytest.approx(first[1])
     last = vehicle.profile.knots[-1]
-    assert vehicle.wrap_around_distance(last) == pytest.approx(first[1] + vehicle.profile.length)
+    along = first[1] + vehicle.profile.length  # the profile's own length: the tape spans its concave parts
+    assert 0.9 * along < vehicle.wrap_around_distance(last) < along
     assert 3.0 < vehicle.profile.length < 3.6  # FC: about 3.3 m from spoiler bottom to roof end
 
 

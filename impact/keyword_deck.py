@@ -1,0 +1,439 @@
+r"""The cards of an LS-DYNA keyword deck that a vehicle import needs, read with ansys-dyna-core.
+
+:func:`read_keyword_deck` reads a deck and the files it ``*INCLUDE``\ s: ``*NODE``, ``*ELEMENT_SHELL`` (and
+its variants, ``_THICKNESS``, ``_BETA``, ...), ``*PART`` (with titles; ``*PART_INERTIA`` with its
+translational mass TM), ``*SECTION_SHELL`` (thicknesses T1-T4) and the density RO of every ``*MAT_...``
+(``*MAT_RIGID`` / ``*MAT_020`` flagged rigid). Values are in the deck's own units; the import converts.
+
+Reader: ansys-dyna-core's :class:`ansys.dyna.core.Deck` (``Deck().loads(text)``), which parses each card by
+the field definitions of the LS-DYNA keyword manual (fixed 8/10/16/20-character fields, free format with
+commas per card block, ``*KEYWORD LONG=...``), is maintained by Ansys (who own LS-DYNA) and is already the
+library pedcert writes its foam decks with (:mod:`pedcert.corridors`). lasso-python, the other maintained
+LS-DYNA library, reads result files (d3plot, binout) but not keyword decks. pedcert adds, on top of the
+library, what a vehicle import must be sure of:
+
+- ``*INCLUDE`` is resolved here, not by ``Deck.expand`` (which skips an include it cannot find without an
+  error and resolves nested includes against one folder only). A file named by ``*INCLUDE`` is looked up in
+  the folder of the file that includes it, then in the main deck's folder, then in the folders of
+  ``*INCLUDE_PATH`` / ``*INCLUDE_PATH_RELATIVE`` (relative ones against the main deck's folder); a file
+  that is in none of them, or that includes itself, is an error. ``*INCLUDE_TRANSFORM`` (which moves the
+  included geometry) is refused rather than read untransformed.
+- A card block of a keyword the import needs that ansys-dyna-core could not parse (it drops such a block
+  with a warning, for example a ``*NODE`` block with a field that is not a number) is an error naming the
+  file, the keyword and the parser's message; blocks of other keywords are left alone.
+- A blank coordinate field is 0, as in LS-DYNA; a node without an id, node or part ids defined twice, and
+  shells naming a node the deck lacks are errors.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from pedcert.arrays import read_only
+from pedcert.impact.errors import ImpactInputError
+
+__all__ = ["DeckMaterial", "DeckPart", "KeywordDeck", "KeywordDeckError", "read_keyword_deck"]
+
+#: How to install the optional deck reader.
+INSTALL_LINE = "pip install 'pedcert[dyna]' (ansys-dyna-core)"
+#: Keywords whose card blocks the import needs (a block of one that fails to parse is an error).
+_NEEDED = ("*NODE", "*ELEMENT_SHELL", "*PART", "*SECTION_SHELL", "*MAT_RIGID", "*MAT_020", "*INCLUDE")
+
+
+class KeywordDeckError(ImpactInputError):
+    """A keyword deck (or a file it includes) cannot be read; the message names the file and the fix."""
+
+
+@dataclass(frozen=True)
+class DeckPart:
+    """One ``*PART`` of a deck.
+
+    Attributes
+    ----------
+    pid, secid, mid : int
+        Part, section and material ids.
+    title : str
+        The part's heading (title line).
+    inertia_mass : float | None
+        Translational mass TM of ``*PART_INERTIA`` [deck mass unit], None for a plain ``*PART``.
+    file : str
+        The file that defines it.
+    """
+
+    pid: int
+    secid: int
+    mid: int
+    title: str
+    inertia_mass: float | None
+    file: str
+
+
+@dataclass(frozen=True)
+class DeckMaterial:
+    """The density of one ``*MAT_...`` card and whether it is rigid (``*MAT_RIGID``, ``*MAT_020``).
+
+    Attributes
+    ----------
+    mid : int
+        Material id.
+    keyword : str
+        The keyword, e.g. ``*MAT_RIGID``.
+    density : float | None
+        RO [deck mass / length^3], None where the card has none.
+    rigid : bool
+        ``*MAT_RIGID`` / ``*MAT_020``.
+    """
+
+    mid: int
+    keyword: str
+    density: float | None
+    rigid: bool
+
+
+@dataclass(frozen=True)
+class KeywordDeck:
+    """What :func:`read_keyword_deck` read, in the deck's units (read-only arrays).
+
+    Attributes
+    ----------
+    path : Path
+        The main deck.
+    files : tuple[Path, ...]
+        Every file read, the main deck first, then its includes in reading order.
+    title : str
+        ``*TITLE`` of the main deck ("" without one).
+    node_ids : np.ndarray
+        (N,) node ids, int.
+    node_xyz : np.ndarray
+        (N, 3) node coordinates [deck length unit].
+    shell_ids, shell_parts : np.ndarray
+        (E,) element and part ids of every shell, int.
+    shell_nodes : np.ndarray
+        (E, 4) node ids of every shell (a triangle repeats its third node), int.
+    parts : Mapping[int, DeckPart]
+        Parts by id.
+    section_thickness : Mapping[int, float]
+        Shell thickness of every ``*SECTION_SHELL`` by id: the mean of T1-T4 given [deck length unit].
+    materials : Mapping[int, DeckMaterial]
+        Materials by id.
+    """
+
+    path: Path
+    files: tuple[Path, ...]
+    title: str
+    node_ids: np.ndarray
+    node_xyz: np.ndarray
+    shell_ids: np.ndarray
+    shell_parts: np.ndarray
+    shell_nodes: np.ndarray
+    parts: Mapping[int, DeckPart]
+    section_thickness: Mapping[int, float]
+    materials: Mapping[int, DeckMaterial]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "node_xyz", read_only(self.node_xyz))
+        for name in ("node_ids", "shell_ids", "shell_parts", "shell_nodes"):
+            object.__setattr__(self, name, read_only(getattr(self, name), dtype=np.int64))
+        for name in ("parts", "section_thickness", "materials"):
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
+
+    def shell_xyz(self) -> np.ndarray:
+        """Coordinates of the nodes of every shell, (E, 4, 3) [deck length unit]."""
+        order = np.argsort(self.node_ids)
+        index = order[np.searchsorted(self.node_ids, self.shell_nodes, sorter=order)]
+        return self.node_xyz[index]
+
+
+def _deck_class() -> Any:
+    try:
+        from ansys.dyna.core import Deck
+    except ImportError:
+        raise KeywordDeckError(
+            f"reading an LS-DYNA keyword deck needs ansys-dyna-core: {INSTALL_LINE}"
+        ) from None
+    return Deck
+
+
+def _read_text(path: Path, included_from: Path | None) -> str:
+    where = f" (included from {included_from})" if included_from is not None else ""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise KeywordDeckError(f"keyword deck {path}{where} does not exist") from None
+    except IsADirectoryError:
+        raise KeywordDeckError(f"keyword deck {path}{where} is a folder: give the .k file") from None
+    except OSError as error:
+        raise KeywordDeckError(f"keyword deck {path}{where} cannot be read ({error.strerror})") from None
+    if b"\x00" in data[:4096]:
+        raise KeywordDeckError(
+            f"{path}{where} is a binary file, not an LS-DYNA keyword deck (text with *KEYWORD cards)"
+        )
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        return data.decode("latin-1")  # decks written on Windows tools; every byte is a character
+
+
+def _keyword_name(keyword: Any) -> str:
+    sub = str(keyword.subkeyword)
+    return f"*{keyword.keyword}" + ("" if sub == str(keyword.keyword) else f"_{sub}")
+
+
+def _int(value: Any) -> int | None:
+    try:
+        if value is None or value != value:  # None, NaN, pandas NA
+            return None
+        return int(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def _float(value: Any) -> float | None:
+    try:
+        if value is None or value != value:
+            return None
+        return float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+@dataclass
+class _Collector:
+    """Cards gathered over the deck and its includes."""
+
+    main: Path
+    files: list[Path]
+    nodes: list[tuple[np.ndarray, np.ndarray, Path]]
+    shells: list[tuple[np.ndarray, Path]]
+    parts: dict[int, DeckPart]
+    sections: dict[int, float]
+    materials: dict[int, DeckMaterial]
+    include_paths: list[Path]
+    title: str = ""
+
+
+def _check_parsed(result: Any, path: Path) -> None:
+    """Raise for a block of a needed keyword that ansys-dyna-core could not parse."""
+    failed = [
+        line.split(":", 1)[1].strip()
+        for line in str(result.get_summary()).splitlines()
+        if line.startswith("Failed to process:")
+    ]
+    needed = [name for name in failed if name.upper().startswith(_NEEDED)]
+    if needed:
+        messages = "; ".join(str(w) for w in getattr(result, "warnings", [])) or "no message"
+        raise KeywordDeckError(
+            f"{path}: ansys-dyna-core could not read the {', '.join(dict.fromkeys(needed))} card block "
+            f"({messages}): fix the card it names (fixed-width fields of the keyword manual, *NODE: nid 8, x "
+            "y z 16 characters, *ELEMENT_SHELL: eid pid n1-n4 8 characters; or comma-separated values)"
+        )
+
+
+def _take_nodes(keyword: Any, path: Path, into: _Collector) -> None:
+    import pandas as pd
+
+    table = keyword.nodes
+    if len(table) == 0:
+        return
+    ids = pd.to_numeric(table["nid"], errors="coerce").to_numpy(dtype=float)
+    # A blank coordinate field is 0 (LS-DYNA's default); a field that is not a number fails the block above.
+    xyz = table[["x", "y", "z"]].apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
+    xyz = np.where(np.isnan(xyz), 0.0, xyz)
+    bad = np.flatnonzero(~np.isfinite(ids) | ~np.all(np.isfinite(xyz), axis=1))
+    if bad.size:
+        k = int(bad[0])
+        raise KeywordDeckError(
+            f"{path}: *NODE row {k + 1} has no node id or a coordinate that is not finite (nid "
+            f"{table['nid'].iloc[k]}, {xyz[k].tolist()}): check the field widths (nid 8, x y z 16 "
+            "characters; *KEYWORD LONG=Y for 20-character fields)"
+        )
+    into.nodes.append((ids.astype(np.int64), xyz, path))
+
+
+def _take_shells(keyword: Any, path: Path, into: _Collector) -> None:
+    table = keyword.elements
+    if len(table) == 0:
+        return
+    rows = []
+    for k, row in enumerate(table[["eid", "pid", "n1", "n2", "n3", "n4"]].itertuples(index=False)):
+        values = [_int(v) for v in row]
+        if any(v is None for v in values[:5]):
+            raise KeywordDeckError(
+                f"{path}: {_keyword_name(keyword)} row {k + 1} ({list(row)}) lacks its element id, part id "
+                "or first three nodes"
+            )
+        if values[5] in (None, 0):
+            values[5] = values[4]  # a triangle: n4 blank, 0 or n3
+        rows.append(values)
+    into.shells.append((np.array(rows, dtype=np.int64), path))
+
+
+def _take_part(keyword: Any, path: Path, into: _Collector) -> None:
+    entries: list[tuple[Any, Any, Any, Any, float | None]] = []
+    if hasattr(keyword, "parts"):
+        for row in keyword.parts.itertuples(index=False):
+            entries.append((row.pid, row.secid, row.mid, row.heading, None))
+    elif hasattr(keyword, "pid"):
+        title = getattr(keyword, "title", None) or getattr(keyword, "heading", None) or ""
+        mass = _float(getattr(keyword, "tm", None)) if str(keyword.subkeyword).startswith("INERTIA") else None
+        entries.append((keyword.pid, keyword.secid, keyword.mid, title, mass))
+    for pid, secid, mid, title, mass in entries:
+        ident = _int(pid)
+        if ident is None:
+            raise KeywordDeckError(f"{path}: {_keyword_name(keyword)} {title!r} has no part id")
+        if ident in into.parts:
+            raise KeywordDeckError(
+                f"part {ident} is defined twice ({into.parts[ident].file} and {path}): give each part one id"
+            )
+        into.parts[ident] = DeckPart(
+            ident, _int(secid) or 0, _int(mid) or 0, str(title or "").strip(), mass, str(path)
+        )
+
+
+def _take_section(keyword: Any, into: _Collector) -> None:
+    ident = _int(getattr(keyword, "secid", None))
+    given = [_float(getattr(keyword, name, None)) for name in ("t1", "t2", "t3", "t4")]
+    given = [t for t in given if t is not None and t > 0]
+    if ident is not None and given:
+        into.sections[ident] = float(np.mean(given))
+
+
+def _take_material(keyword: Any, into: _Collector) -> None:
+    ident = _int(getattr(keyword, "mid", None))
+    if ident is None:
+        return
+    name = _keyword_name(keyword)
+    rigid = name.upper() in ("*MAT_RIGID", "*MAT_020")
+    into.materials[ident] = DeckMaterial(ident, name, _float(getattr(keyword, "ro", None)), rigid)
+
+
+def _resolve(name: str, including: Path, into: _Collector) -> Path:
+    given = Path(name.strip().strip('"'))
+    if given.is_absolute():
+        candidates = [given]
+    else:
+        folders = [including.parent, into.main.parent, *into.include_paths]
+        candidates = [folder / given for folder in dict.fromkeys(folders)]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate.resolve()
+    raise KeywordDeckError(
+        f"{including}: *INCLUDE {name.strip()} not found (looked in "
+        f"{', '.join(str(c.parent) for c in candidates)}): copy the file there or add its folder with "
+        "*INCLUDE_PATH"
+    )
+
+
+def _read_file(path: Path, into: _Collector, chain: tuple[Path, ...]) -> None:
+    text = _read_text(path, chain[-1] if chain else None)
+    deck = _deck_class()()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # collected in the loader's result and checked below
+        try:
+            result = deck.loads(text)
+        except Exception as error:  # the parser's own failure on malformed text
+            raise KeywordDeckError(
+                f"{path}: ansys-dyna-core cannot read this keyword deck ({type(error).__name__}: {error})"
+            ) from None
+    _check_parsed(result, path)
+    into.files.append(path)
+    if not chain and deck.title:
+        into.title = str(deck.title).strip()
+    for keyword in deck.keywords:
+        kind, sub = str(keyword.keyword), str(keyword.subkeyword)
+        if kind == "INCLUDE":
+            if sub == "PATH":
+                into.include_paths.append(into.main.parent / str(keyword.filename).strip())
+            elif sub == "PATH_RELATIVE":
+                into.include_paths.append(into.main.parent / str(keyword.path).strip())
+            elif sub == "INCLUDE":
+                target = _resolve(str(keyword.filename), path, into)
+                if target in (*chain, path):
+                    raise KeywordDeckError(
+                        f"{path}: *INCLUDE {keyword.filename} includes a file that includes it "
+                        f"({' -> '.join(str(p) for p in (*chain, path, target))}): remove the loop"
+                    )
+                _read_file(target, into, (*chain, path))
+            else:
+                raise KeywordDeckError(
+                    f"{path}: {_keyword_name(keyword)} is not supported by the vehicle import (it would "
+                    "move, scale or stamp the included geometry): flatten the deck first, or include the "
+                    "file with a plain *INCLUDE"
+                )
+        elif kind == "NODE" and sub == "NODE":
+            _take_nodes(keyword, path, into)
+        elif kind == "ELEMENT" and sub.startswith("SHELL"):
+            _take_shells(keyword, path, into)
+        elif kind == "PART":
+            _take_part(keyword, path, into)
+        elif kind == "SECTION" and sub.startswith("SHELL"):
+            _take_section(keyword, into)
+        elif kind == "MAT":
+            _take_material(keyword, into)
+
+
+def read_keyword_deck(path: str | Path) -> KeywordDeck:
+    """Read the nodes, shells, parts, shell sections and material densities of a deck and its includes.
+
+    Parameters
+    ----------
+    path : path
+        The main keyword file (``.k``, ``.key``, ``.dyn``).
+
+    Returns
+    -------
+    KeywordDeck
+        The cards, in the deck's units.
+
+    Raises
+    ------
+    KeywordDeckError
+        A file missing or unreadable, an include not found or looping, a needed card block that does not
+        parse, a coordinate that is not a number, an id defined twice, a shell naming a missing node, or
+        ansys-dyna-core not installed; the message names the file and the fix.
+    """
+    main = Path(path)
+    if main.exists():
+        main = main.resolve()
+    into = _Collector(main, [], [], [], {}, {}, {}, [])
+    _read_file(main, into, ())
+    if into.nodes:
+        ids = np.concatenate([n[0] for n in into.nodes])
+        xyz = np.vstack([n[1] for n in into.nodes])
+    else:
+        ids, xyz = np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    unique, counts = np.unique(ids, return_counts=True)
+    if np.any(counts > 1):
+        twice = int(unique[np.argmax(counts > 1)])
+        where = [str(p) for i, x, p in into.nodes if twice in i]
+        raise KeywordDeckError(f"node {twice} is defined twice ({', '.join(where)}): give each node one id")
+    shells = np.vstack([s[0] for s in into.shells]) if into.shells else np.zeros((0, 6), dtype=np.int64)
+    if len(shells):
+        missing = ~np.isin(shells[:, 2:], ids)
+        if missing.any():
+            row = int(np.argmax(missing.any(axis=1)))
+            node = int(shells[row, 2:][missing[row]][0])
+            raise KeywordDeckError(
+                f"{main}: shell {int(shells[row, 0])} (part {int(shells[row, 1])}) uses node {node}, which "
+                "no *NODE card of the deck or its includes defines"
+            )
+    return KeywordDeck(
+        path=main,
+        files=tuple(into.files),
+        title=into.title,
+        node_ids=ids,
+        node_xyz=xyz,
+        shell_ids=shells[:, 0],
+        shell_parts=shells[:, 1],
+        shell_nodes=shells[:, 2:6],
+        parts=into.parts,
+        section_thickness=into.sections,
+        materials=into.materials,
+    )
