@@ -143,7 +143,7 @@ def main() -> int:
     targets = {region: targets[region] for region in REGIONS}
     start = time.perf_counter()
     for region, corridors in targets.items():  # build and cache each problem's NLP (one-time cost)
-        fit_region(region, corridors, restarts=0)
+        fit_region(region, corridors, restarts=0, identifiability=False)
     print(f"one-time NLP construction (all problem sizes): {time.perf_counter() - start:.2f} s")
     print(
         f"{'region':22}{'pedcert s':>10}{'peer s':>9}{'time ratio':>11}{'cost':>12}{'peer cost':>12}"
@@ -153,7 +153,9 @@ def main() -> int:
     for region, corridors in targets.items():
         template = published_parameters(region)
         t0 = time.perf_counter()
-        ours = fit_region(region, corridors)
+        # The peer solves the free least-squares fit, so pedcert's fit is timed without the identifiability
+        # assessment and refit (timed separately below): the same problem on both sides.
+        ours = fit_region(region, corridors, identifiability=False)
         t_ours = time.perf_counter() - t0
         t0 = time.perf_counter()
         starts = start_sets(corridors, replace(template), 2)
@@ -168,6 +170,10 @@ def main() -> int:
             f"{ours.inside_fraction:>8.0%}"
         )
     print(f"{'all five regions':22}{total_ours:>10.3f}{total_peer:>9.3f}{total_peer / total_ours:>10.1f}x")
+    t0 = time.perf_counter()
+    for region, corridors in targets.items():
+        fit_region(region, corridors)
+    print(f"with the identifiability assessment and refit (the default): {time.perf_counter() - t0:.3f} s")
     print(
         "time ratio = peer / pedcert (higher is better); cost ratio = pedcert / peer (<= 1: pedcert as good)"
     )

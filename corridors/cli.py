@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from importlib.resources import files
 
 from pedcert.atomic import write_bytes
@@ -16,7 +17,13 @@ from pedcert.corridors.corridor import (
 )
 from pedcert.corridors.curves import SYNTHETIC_NOTE, ForceDeflectionCurve, demo_fleet_curves, read_curves
 from pedcert.corridors.errors import CorridorInputError
-from pedcert.corridors.fit import MAX_RESTARTS, fit_region
+from pedcert.corridors.fit import BOUNDS, FREE_PARAMETERS, MAX_RESTARTS, fit_region
+from pedcert.corridors.identifiability import (
+    IDENTIFIABILITY_LIMIT,
+    PUBLISHED_RELATIVE_SD,
+    check_priors,
+    parameter_name,
+)
 from pedcert.corridors.outputs import check_distinct, check_output_path, writing
 from pedcert.corridors.parameters import LOAD_CASES, REGIONS
 
@@ -55,6 +62,48 @@ def _corridor_table(corridors: dict[str, Corridor]) -> str:
 #: number of vehicles of a load case, checked when the corridors are built).
 STEP_MM_RANGE = (0.01, 50.0)
 RESTARTS_RANGE = (0, MAX_RESTARTS)
+
+
+#: Units a prior's value may carry (case-insensitive), by parameter: unit -> factor to SI.
+_STIFFNESS_UNITS = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9}
+PRIOR_UNITS: dict[str, dict[str, float]] = {
+    "t1": _STIFFNESS_UNITS,
+    "t2": _STIFFNESS_UNITS,
+    "t3": _STIFFNESS_UNITS,
+    "thickness": {"m": 1.0, "mm": 1e-3},
+}
+_PRIOR = re.compile(
+    r"^\s*(?P<name>[A-Za-z0-9_]+)\s*=\s*(?P<value>[0-9.]+(?:[eE][+-]?[0-9]+)?)\s*(?P<unit>[A-Za-z]*)\s*"
+    r"(?::\s*(?P<sd>[0-9.]+(?:[eE][+-]?[0-9]+)?))?\s*$"
+)
+_PRIOR_EXAMPLE = "t3=29970kPa:0.5, TH=1.8mm:0.1 or e2=0.85:0.05"
+
+
+def parse_prior(text: str) -> tuple[str, tuple[float, float]]:
+    """Parse ``NAME=VALUE[UNIT][:RELATIVE_SD]`` (``t3=29970kPa:0.5``) into ``(name, (value SI, sd))``.
+
+    NAME is a fitted parameter (t1, t2, t3, e1, e2, thickness or TH, absorption or AB, any case). The unit
+    is required for T1-T3 (Pa, kPa, MPa, GPa) and TH (m, mm), and absent for E1, E2, AB. Without
+    ``:RELATIVE_SD`` the relative standard deviation is ``PUBLISHED_RELATIVE_SD``.
+    """
+    match = _PRIOR.match(text)
+    if match is None:
+        raise CorridorInputError(
+            "cannot read --prior",
+            value=text,
+            fix=f"write NAME=VALUE[UNIT][:RELATIVE_SD], e.g. {_PRIOR_EXAMPLE}",
+        )
+    name = parameter_name(match["name"], FREE_PARAMETERS)
+    units = {unit.lower(): (unit, factor) for unit, factor in PRIOR_UNITS.get(name, {"": 1.0}).items()}
+    unit = match["unit"].lower()
+    if unit not in units:
+        named = ", ".join(u for u, _ in units.values() if u) or "none (it is dimensionless)"
+        raise CorridorInputError(
+            f"--prior {name}: the unit must be {named}", value=text, fix=f"write e.g. {_PRIOR_EXAMPLE}"
+        )
+    value = float(match["value"]) * units[unit][1]
+    sd = float(match["sd"]) if match["sd"] else PUBLISHED_RELATIVE_SD
+    return name, (value, sd)
 
 
 def _check_options(args: argparse.Namespace) -> None:
@@ -140,6 +189,7 @@ def _fit(args: argparse.Namespace) -> int:
             fix="pedcert corridors fit CURVES... --region R, or --corridors corridors.csv --region R",
         )
     _check_options(args)
+    priors, hold = check_priors(dict(parse_prior(text) for text in args.prior or ()), args.hold or (), BOUNDS)
     inputs = args.curves or [args.corridors]
     _check_outputs(
         args,
@@ -160,7 +210,15 @@ def _fit(args: argparse.Namespace) -> int:
         corridors = build_corridors(curves, args.step_mm * 1e-3, args.min_count)
     else:
         corridors = read_corridors_csv(args.corridors)
-    result = fit_region(args.region, corridors, load_cases=args.load_cases, restarts=args.restarts)
+    result = fit_region(
+        args.region,
+        corridors,
+        load_cases=args.load_cases,
+        restarts=args.restarts,
+        identifiability=args.identifiability,
+        hold=hold,
+        priors=priors,
+    )
     print(result.table())
     if args.output:
         result.save_json(args.output)
@@ -226,7 +284,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "fit",
         help="fit a GV region's foam and interface parameters to its corridors",
         description="Fit with IPOPT (least squares to the medians, corridor as soft constraints), starting "
-        "from a cvxpy pre-fit. Prints parameters with units, RMS and max errors [kN], inside fraction.",
+        "from a cvxpy pre-fit. Prints per parameter the estimate, standard error, 95 % interval, the "
+        "published value (Table AIV) and whether the data identify it (relative half-width at most "
+        f"+/-{IDENTIFIABILITY_LIMIT:.0%}); a parameter they do not identify is held at a prior (the "
+        f"published value +/-{PUBLISHED_RELATIVE_SD:.0%}, or --prior) and the fit repeated. Then RMS and "
+        "max errors [kN] and the inside fraction per load case.",
     )
     fit.add_argument("curves", nargs="*", metavar="CURVES", help="curve CSV files (or use --corridors)")
     fit.add_argument("--corridors", metavar="CSV", help="corridors written by 'pedcert corridors build'")
@@ -243,6 +305,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=2,
         help=f"deterministic restarts, {RESTARTS_RANGE[0]} to {RESTARTS_RANGE[1]} (default: 2)",
+    )
+    fit.add_argument(
+        "--prior",
+        action="append",
+        metavar="NAME=VALUE[UNIT][:SD]",
+        help="the prior a parameter is held at when it is held, instead of its published value: value with "
+        "its unit (T1-T3 Pa, kPa, MPa, GPa; TH m, mm; E1, E2, AB none) and relative standard deviation "
+        f"(default {PUBLISHED_RELATIVE_SD:g}), e.g. {_PRIOR_EXAMPLE} (repeatable)",
+    )
+    fit.add_argument(
+        "--hold",
+        action="append",
+        metavar="NAME",
+        help="hold this parameter at its prior (published value or --prior) whatever the data say, e.g. t3 "
+        "(repeatable)",
+    )
+    fit.add_argument(
+        "--no-identifiability",
+        dest="identifiability",
+        action="store_false",
+        help="do not hold the parameters the data do not identify (intervals and flags are still reported)",
     )
     fit.add_argument("-o", "--output", metavar="JSON", help="write the fit result as JSON")
     fit.add_argument("--plot", metavar="PNG", help="plot corridors, vehicles and the fitted response")

@@ -8,7 +8,9 @@ Problem (one region, one or more load cases, for example bumper_CL and bumper_BC
   the least-squares distance to the medians :math:`\tilde F_i` of the loading and unloading branches,
   each load case scaled by its median peak force :math:`P_c`, plus the heavy slack penalty ``SLACK_WEIGHT``;
 - soft corridor: :math:`\underline F_i - s_i P_c \le F_i(x) \le \overline F_i + s_i P_c`;
-- a light regularization towards the pre-fit (``REGULARIZATION``) for directions the data do not fix;
+- a quadratic pull :math:`\sum_j w_j (x_j - \bar x_j)^2`: for a free parameter the light regularization
+  towards the pre-fit (``REGULARIZATION``) for directions the data do not fix, for a *held* one its prior
+  (:mod:`pedcert.corridors.identifiability`: the published value or the user's, at the Bayesian weight);
 - bounds on every variable (``BOUNDS``) and the ordering :math:`E_2 - E_1 \ge` ``MIN_STRAIN_GAP``.
 
 :math:`F_i` is the layer model (the cached CasADi Function ``gv_layer_force``), loading branch on loading
@@ -16,8 +18,11 @@ points and, on unloading points, unloading from where the covering vehicles turn
 The first start is the convex pre-fit (:mod:`pedcert.corridors.prefit`); a few deterministic restarts
 (strains shifted down and up, then the template set itself) guard against local minima that leave the
 corridor: they run only while no converged solution lies inside it; the best solution is kept. The NLP
-is built once per problem size and cached; the data are its parameters. The result types, their JSON
-and the evaluation on the corridor grid (:class:`FitResult`, :func:`evaluate_fit`) live in
+is built once per problem size and cached; the data are its parameters.
+
+Then (:func:`pedcert.corridors.identifiability.identify`) the exact residual Jacobian gives covariance,
+standard errors and 95 % intervals; what the data do not identify is held at a prior and refitted. The
+result types, their JSON and the evaluation (:class:`FitResult`, :func:`evaluate_fit`) live in
 :mod:`pedcert.corridors.fit_result`.
 """
 
@@ -25,16 +30,33 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from functools import cache
+from functools import cache, partial
 
 import casadi as ca
 import numpy as np
 
 from pedcert.corridors.corridor import Corridor
 from pedcert.corridors.errors import CorridorInputError, FitError
-from pedcert.corridors.fit_result import CORRIDOR_TOLERANCE, FitResult, check_corridor, evaluate_fit
+from pedcert.corridors.fit_result import (
+    CORRIDOR_TOLERANCE,
+    FitResult,
+    _data_blocks,
+    _padded,
+    evaluate_fit,
+    select_corridors,
+)
+from pedcert.corridors.identifiability import (
+    NOISE_FLOOR,
+    PUBLISHED_RELATIVE_SD,
+    Space,
+    check_priors,
+    identify,
+    log_residual_jacobian,
+    prior_space,
+    result_statistics,
+)
 from pedcert.corridors.impactor import Impactor
 from pedcert.corridors.layer_model import (
     DEFAULT_IMPACTOR,
@@ -42,20 +64,14 @@ from pedcert.corridors.layer_model import (
     layer_config,
     layer_force_function,
 )
-from pedcert.corridors.parameters import (
-    PARAMETER_NAMES,
-    REGION_LOAD_CASES,
-    REGIONS,
-    FoamParameters,
-    published_parameters,
-)
+from pedcert.corridors.parameters import PARAMETER_NAMES, FoamParameters, published_parameters
 from pedcert.corridors.prefit import prefit
 
-# FitResult and evaluate_fit live in pedcert.corridors.fit_result; fit_region returns and uses them, and they
-# stay importable from here.
+# FitResult and evaluate_fit live in pedcert.corridors.fit_result and stay importable from here.
 __all__ = [
     "BOUNDS",
     "FREE_PARAMETERS",
+    "MAX_REFITS",
     "MAX_RESTARTS",
     "FitProblem",
     "FitResult",
@@ -79,10 +95,20 @@ BOUNDS: dict[str, tuple[float, float]] = {
 _LOG = ("t1", "t2", "t3", "thickness")
 #: Largest number of deterministic restarts of :func:`fit_region` (strains down, up, the template set).
 MAX_RESTARTS = 3
+#: Largest number of refits with newly held parameters (identifiability).
+MAX_REFITS = 4
+#: Levenberg-Marquardt steps of a refit (before IPOPT and the polish) and of a profile point, and their
+#: stop: a step lowering the cost by at most this fraction of it (~1e-5 chi-square, far below t^2 ~ 4).
+REFIT_STEPS, PROFILE_STEPS, REFIT_TOLERANCE = 200, 60, 1e-7
+#: Parameters also tested on their profile (:func:`~pedcert.corridors.identifiability.identify`): the
+#: transition strains, which move kinks in and out of the data and make the cost multimodal.
+PROFILED = ("e1", "e2")
 #: Smallest allowed E2 - E1 [-].
 MIN_STRAIN_GAP = 0.02
-#: Weight of a light pull of the variables towards the pre-fit: it fixes the directions the data do not
-#: determine (a stiffness beyond the deflections reached, T2 of a plateau) without moving the others.
+#: Weight of a light pull of the free variables towards the pre-fit: it fixes the directions the data do not
+#: determine (a stiffness beyond the deflections reached, T2 of a plateau) without moving the others. It is
+#: a numerical device of the free fit: the intervals do not count it, and the refits (identifiability)
+#: drop it, holding what it would decide at an explicit prior instead.
 REGULARIZATION = 1e-4
 #: Weight of the squared slacks of the soft corridor constraints.
 SLACK_WEIGHT = 1e3
@@ -126,7 +152,7 @@ def _theta_expression(x: ca.MX | ca.SX, offset: ca.MX | ca.SX) -> ca.MX | ca.SX:
 
 @dataclass(frozen=True)
 class FitProblem:
-    """The calibration NLP of one problem size: CasADi Functions and the IPOPT solver, built once.
+    r"""The calibration NLP of one problem size: CasADi Functions and the IPOPT solver, built once.
 
     Attributes
     ----------
@@ -144,6 +170,13 @@ class FitProblem:
         ``fit_forces(x, data) -> F`` [N], the model at every grid point.
     force_jacobian
         ``fit_force_jacobian(x, data, fixed) -> (F, dF/dx)``, for the final Gauss-Newton polish.
+    residual_jacobian
+        ``fit_residual_jacobian(x, data, fixed) -> (r, dr/dx)``: the residuals of the data term,
+        :math:`r_i = (F_i - \tilde F_i)/P_c` at every point (padding included), and their exact Jacobian,
+        for the covariance (:mod:`pedcert.corridors.identifiability`).
+
+    The ``fixed`` vector holds the offset, the layer configuration (``layer_config``), the reference values
+    :math:`\bar x` and the weights :math:`w` of the quadratic pull (:func:`fixed_vector`).
     """
 
     size: int
@@ -153,9 +186,26 @@ class FitProblem:
     gradient: ca.Function
     forces: ca.Function
     force_jacobian: ca.Function
+    residual_jacobian: ca.Function
 
     #: Rows of the data matrix: deflection, max deflection, median, lower, upper, scale, weight.
     DATA_ROWS = 7
+
+
+def fixed_vector(
+    template: FoamParameters,
+    impactor: Impactor,
+    reference: np.ndarray,
+    weights: np.ndarray | None = None,
+) -> np.ndarray:
+    """Return the ``fixed`` parameters of a :class:`FitProblem`: OF, the configuration, x_ref and the weights.
+
+    The weights default to ``REGULARIZATION`` for every variable (no parameter held).
+    """
+    n_x = len(FREE_PARAMETERS)
+    weights = np.full(n_x, REGULARIZATION) if weights is None else np.asarray(weights, dtype=float)
+    config = layer_config(template.region, impactor, True)
+    return np.concatenate([[template.offset], config, np.asarray(reference, dtype=float), weights])
 
 
 def _forces_expression(x: ca.SX, data: ca.SX, fixed: ca.SX, n_load: int) -> ca.SX:
@@ -181,24 +231,27 @@ def fit_problem(n_load: int, n_unload: int) -> FitProblem:
     n_x = len(FREE_PARAMETERS)
     x, s = ca.SX.sym("x", n_x), ca.SX.sym("s", size)
     data = ca.SX.sym("data", FitProblem.DATA_ROWS, size)
-    fixed = ca.SX.sym("fixed", 5 + n_x)  # offset, the layer configuration, the reference variables
+    fixed = ca.SX.sym("fixed", 5 + 2 * n_x)  # offset, layer configuration, reference variables, weights
     forces = ca.cse(_forces_expression(x, data, fixed, n_load))
-    reference = fixed[5:]
+    reference, pull = fixed[5 : 5 + n_x], fixed[5 + n_x :]
     median, lower, upper, scale, weight = (data[i, :] for i in range(2, FitProblem.DATA_ROWS))
     slack_weight = SLACK_WEIGHT * (weight + 1e-9)
     residual = (forces - median) / scale
-    regular = REGULARIZATION * ca.sumsqr(x - reference)
+    regular = ca.sum1(pull * (x - reference) ** 2)
     objective = ca.sum2(weight * residual**2) + ca.sum2(slack_weight * s.T**2) + regular
     corridor = ca.vertcat((forces - upper) / scale - s.T, (lower - forces) / scale - s.T)
     order = x[FREE_PARAMETERS.index("e2")] - x[FREE_PARAMETERS.index("e1")]
     g = ca.vertcat(ca.vec(corridor.T), order)
     parameters = ca.vertcat(ca.vec(data), fixed)
     variables = ca.vertcat(x, s)
-    jacobian = ca.jacobian((residual * ca.sqrt(weight)).T, x)
+    # One Jacobian of the forces serves the Gauss-Newton Hessian, the polish and the covariance.
+    force_jacobian = ca.jacobian(forces.T, x)
+    residual_jacobian = ca.diag(1.0 / scale.T) @ force_jacobian
+    jacobian = ca.diag(ca.sqrt(weight.T)) @ residual_jacobian
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.shape[0])
     hessian = ca.blockcat(
         [
-            [2.0 * jacobian.T @ jacobian + 2.0 * REGULARIZATION * ca.SX.eye(n_x), ca.SX(n_x, size)],
+            [2.0 * jacobian.T @ jacobian + 2.0 * ca.diag(pull), ca.SX(n_x, size)],
             [ca.SX(size, n_x), ca.diag(2.0 * slack_weight.T)],
         ]
     )
@@ -229,43 +282,18 @@ def fit_problem(n_load: int, n_unload: int) -> FitProblem:
         force_jacobian=ca.Function(
             "fit_force_jacobian",
             [x, data, fixed],
-            [forces.T, ca.jacobian(forces.T, x)],
+            [forces.T, force_jacobian],
             ["x", "data", "fixed"],
             ["force", "jac_force_x"],
         ),
+        residual_jacobian=ca.Function(
+            "fit_residual_jacobian",
+            [x, data, fixed],
+            [residual.T, residual_jacobian],
+            ["x", "data", "fixed"],
+            ["residual", "jac_residual_x"],
+        ),
     )
-
-
-def _data_blocks(corridors: Sequence[Corridor]) -> tuple[np.ndarray, np.ndarray]:
-    """Return the data of the loading and of the unloading points (rows: see FitProblem.DATA_ROWS)."""
-    total = sum(c.loading.deflection.size + c.unloading.deflection.size for c in corridors)
-    blocks: dict[str, list[np.ndarray]] = {"loading": [], "unloading": []}
-    for corridor in corridors:
-        scale = max(corridor.peak_median_force, 1.0)
-        for name, band in (("loading", corridor.loading), ("unloading", corridor.unloading)):
-            n = band.deflection.size
-            d_max = np.zeros(n) if name == "loading" else band.turn
-            blocks[name].append(
-                np.vstack(
-                    [
-                        band.deflection,
-                        d_max,
-                        band.median,
-                        band.lower,
-                        band.upper,
-                        np.full(n, scale),
-                        np.full(n, 1.0 / total),
-                    ]
-                )
-            )
-    return tuple(np.hstack(blocks[name]) for name in ("loading", "unloading"))
-
-
-def _padded(block: np.ndarray, size: int) -> np.ndarray:
-    padding = np.tile(
-        np.array([[0.01], [0.0], [0.0], [-1e12], [1e12], [1.0], [0.0]]), (1, size - block.shape[1])
-    )
-    return np.hstack([block, padding])
 
 
 def start_sets(
@@ -299,6 +327,9 @@ def fit_region(
     restarts: int = 2,
     load_cases: Sequence[str] | None = None,
     restart_when_inside: bool = False,
+    identifiability: bool = True,
+    hold: Sequence[str] = (),
+    priors: Mapping[str, tuple[float, float]] | None = None,
 ) -> FitResult:
     """Fit the foam and interface parameters of ``region`` to its corridors with IPOPT.
 
@@ -323,38 +354,29 @@ def fit_region(
         Load cases to take from a corridors dict (default: the region's).
     restart_when_inside
         Run all restarts even when a converged solution already lies inside the corridor.
+    identifiability
+        Hold the parameters the data do not identify at their prior and refit (the default); without it
+        only ``hold`` ones are held (intervals and flags are reported either way).
+    hold
+        Parameters (:data:`FREE_PARAMETERS` names, or TH, AB) to hold at their prior whatever the data say.
+    priors
+        ``{name: (value SI, relative_sd)}``: the prior a parameter is held at when it is held (default:
+        its published value, ``published_parameters(region)``, with ``PUBLISHED_RELATIVE_SD``). A prior
+        alone holds nothing: name the parameter in ``hold`` to hold an identified one.
 
     Returns
     -------
     FitResult
-        The best solution over all starts, with its quality on the corridor grid.
+        The best solution over all starts (after the refits with held parameters), with its quality on
+        the corridor grid, standard errors, intervals and identifiability flags.
     """
     start_time = time.perf_counter()
-    if region not in REGIONS:
-        raise CorridorInputError("unknown GV region", value=region, fix=f"use one of {', '.join(REGIONS)}")
-    if isinstance(corridors, dict):
-        if load_cases:
-            wanted = tuple(load_cases)
-        else:  # the region's load cases that are present
-            wanted = tuple(case for case in REGION_LOAD_CASES[region] if case in corridors)
-        missing = [case for case in wanted if case not in corridors]
-        if not wanted or missing:
-            raise CorridorInputError(
-                f"no corridor of the load case(s) to fit the {region} to",
-                value=missing or list(wanted),
-                fix=f"give curves of {', '.join(wanted) or 'some load case'} (or choose --load-cases)",
-            )
-        selected = [corridors[case] for case in wanted]
-    else:
-        selected = list(corridors)
-    if not selected:
-        raise CorridorInputError("no corridors to fit", value=[], fix="pass at least one corridor")
-    for corridor in selected:
-        check_corridor(corridor)
+    selected = select_corridors(region, corridors, load_cases)
     if isinstance(restarts, bool) or not isinstance(restarts, int) or not 0 <= restarts <= MAX_RESTARTS:
         raise CorridorInputError(
             "restarts out of range", value=restarts, fix=f"pass 0 to {MAX_RESTARTS} restarts (default 2)"
         )
+    user_priors, explicit = check_priors(priors, hold, BOUNDS)
     template = template or published_parameters(region)
     if template.region != region:
         template = replace(template, region=region)
@@ -365,20 +387,14 @@ def fit_region(
     size = problem.size
     data = np.hstack([_padded(load_block, n_load), _padded(unload_block, n_unload)])
     starts = [_to_variables(p) for p in start_sets(selected, template, restarts, impactor)]
-    fixed = np.concatenate([[template.offset], layer_config(region, impactor, True), starts[0]])
-    parameters = np.concatenate([data.T.ravel(), fixed])  # ca.vec is column-major
+    fixed = fixed_vector(template, impactor, starts[0])
     lbx = np.concatenate([[_bound(name, 0) for name in FREE_PARAMETERS], np.zeros(size)])
     ubx = np.concatenate([[_bound(name, 1) for name in FREE_PARAMETERS], np.full(size, np.inf)])
-    lbg = np.concatenate([np.full(2 * size, -np.inf), [MIN_STRAIN_GAP]])
-    ubg = np.concatenate([np.zeros(2 * size), [np.inf]])
+    bounds = (lbx, ubx, np.concatenate([np.full(2 * size, -np.inf), [MIN_STRAIN_GAP]]))
     best, iterations, starts_run = None, 0, 0
     for x0 in starts:
         starts_run += 1
-        slack0 = np.zeros(size)
-        solution = problem.solver(
-            x0=np.concatenate([x0, slack0]), p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
-        )
-        stats = problem.solver.stats()
+        solution, stats = _solve(problem, x0, data, fixed, bounds)
         iterations += int(stats.get("iter_count", 0))
         value = float(solution["f"])
         if math.isfinite(value) and (best is None or value < best[0]):
@@ -393,11 +409,27 @@ def fit_region(
             stats=problem.solver.stats(),
         )
     value, x, stats = best
-    value, x_fit = _polish(problem, x[: len(FREE_PARAMETERS)], data, fixed, lbx, ubx)
-    params = _from_variables(x_fit, template)
+    value, x = _polish(problem, x[: len(FREE_PARAMETERS)], data, fixed, lbx, ubx)
+    published = published_parameters(region)
+    prior = {n: user_priors.get(n, (getattr(published, n), PUBLISHED_RELATIVE_SD)) for n in FREE_PARAMETERS}
+    n = len(FREE_PARAMETERS)
+    space = prior_space(FREE_PARAMETERS, _LOG, prior, lbx[:n], ubx[:n], ("e1", "e2", MIN_STRAIN_GAP))
+    tally = {"iterations": 0, "value": value}  # of the refits
+    outcome = identify(
+        x,
+        lambda at: log_residual_jacobian(problem.residual_jacobian, at, data, fixed, space.linear),
+        partial(_minimise, problem, data, fixed, space, bounds, tally),
+        space,
+        profiled=PROFILED,
+        explicit=explicit,
+        automatic=identifiability,
+        max_refits=MAX_REFITS,
+    )
+    params = _from_variables(outcome.x, template)
     cases = evaluate_fit(params, selected, impactor)
     errors = np.concatenate([[c.rms_error**2 * c.points] for c in cases])
     points = sum(c.points for c in cases)
+    values = {name: float(getattr(params, name)) for name in FREE_PARAMETERS}
     return FitResult(
         region=region,
         parameters=params,
@@ -408,11 +440,84 @@ def fit_region(
         worst_violation=max(c.worst_violation for c in cases),
         status=str(stats.get("return_status", "unknown")),
         success=bool(stats.get("success", False)),
-        iterations=iterations,
+        iterations=iterations + tally["iterations"],
         wall_time=time.perf_counter() - start_time,
-        objective=value,
+        objective=tally["value"],
         starts=starts_run,
+        **result_statistics(outcome, values, space, prior, tuple(user_priors), BOUNDS),
     )
+
+
+def _minimise(
+    problem: FitProblem,
+    data: np.ndarray,
+    fixed: np.ndarray,
+    space: Space,
+    bounds: tuple[np.ndarray, np.ndarray, np.ndarray],
+    tally: dict[str, float],
+    x: np.ndarray,
+    held: Sequence[str],
+    variance: float,
+    pin: Sequence[tuple[str, float]] = (),
+    refit: bool = True,
+    floor: float = -math.inf,
+) -> tuple[float, np.ndarray]:
+    """Minimise the cost of the data and the priors of ``held`` from ``x``, those at their means: cost, x.
+
+    Prior weights ``s^2 / (n sd^2)`` against the data term's ``1/n`` (Bayesian), no pre-fit pull, ``pin``
+    (name, value) pairs fixed. LM steps; with ``refit``, IPOPT from their result (it handles the E1 < E2
+    ordering, along which LM steps can stall) and the polish, the better kept (cost, iterations: ``tally``).
+    """
+    n, real = space.mean.size, float(np.sum(data[6] > 0.0))
+    index = [space.names.index(name) for name in held]
+    reference, weights = fixed[5 : 5 + n].copy(), np.zeros(n)
+    reference[index] = space.mean[index]
+    weights[index] = max(variance, NOISE_FLOOR**2) / (real * space.sd[index] ** 2)
+    cost_fixed = np.concatenate([fixed[:5], reference, weights])
+    low, high = bounds[0].copy(), bounds[1].copy()
+    start = np.where(np.isin(np.arange(n), index), space.mean, x)
+    for name, value in pin:
+        j = space.names.index(name)
+        start[j] = low[j] = high[j] = min(max(value, low[j]), high[j])
+    start = np.clip(start, low[:n], high[:n])
+    e1, e2 = space.names.index("e1"), space.names.index("e2")
+    if start[e2] - start[e1] < MIN_STRAIN_GAP:  # a held or pinned strain crossed the other: move that one
+        kept = {*held, *(name for name, _ in pin)}
+        moved = start[e2] - 2 * MIN_STRAIN_GAP if "e2" in kept else start[e1] + 2 * MIN_STRAIN_GAP
+        start[e1 if "e2" in kept else e2] = min(max(moved, low[e1]), high[e2])
+    steps = REFIT_STEPS if refit else PROFILE_STEPS
+    value, result = _polish(problem, start, data, cost_fixed, low, high, steps, REFIT_TOLERANCE, floor)
+    if refit:
+        solution, stats = _solve(problem, result, data, cost_fixed, (low, high, bounds[2]))
+        tally["iterations"] += int(stats.get("iter_count", 0))
+        ipopt = np.array(solution["x"]).ravel()[:n]
+        if np.all(np.isfinite(ipopt)):
+            ipopt_value, ipopt = _polish(problem, ipopt, data, cost_fixed, low, high, steps, REFIT_TOLERANCE)
+            value, result = (ipopt_value, ipopt) if ipopt_value < value else (value, result)
+        tally["value"] = value
+    return value, result
+
+
+def _solve(
+    problem: FitProblem,
+    x0: np.ndarray,
+    data: np.ndarray,
+    fixed: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[dict, dict]:
+    """Run IPOPT from ``x0`` (slacks from zero); return the solution and the solver statistics."""
+    lbx, ubx, lbg = bounds
+    size = problem.size
+    parameters = np.concatenate([data.T.ravel(), fixed])  # ca.vec is column-major
+    solution = problem.solver(
+        x0=np.concatenate([x0, np.zeros(size)]),
+        p=parameters,
+        lbx=lbx,
+        ubx=ubx,
+        lbg=lbg,
+        ubg=np.concatenate([np.zeros(2 * size), [np.inf]]),
+    )
+    return solution, problem.solver.stats()
 
 
 def _least_squares_cost(
@@ -421,7 +526,8 @@ def _least_squares_cost(
     """Return the fit cost with the optimal slacks, J = |R|^2, its residual vector R and dR/dx.
 
     R holds sqrt(w) r_i (scaled distance to the median), sqrt(W w) v_i (scaled excess over the corridor,
-    the optimal slack) and sqrt(rho) (x - x_ref); zero-weight padding points drop out.
+    the optimal slack) and sqrt(w_j) (x_j - x_ref_j), the pull of every variable (the light regularization
+    or a held parameter's prior); zero-weight padding points drop out.
     """
     force, jacobian = problem.force_jacobian(x, data, fixed)
     force, jacobian = np.asarray(force).ravel(), np.asarray(jacobian)
@@ -430,15 +536,16 @@ def _least_squares_cost(
     excess = np.maximum(np.maximum(above, below), 0.0)
     sign = np.where(excess <= 0.0, 0.0, np.where(above >= below, 1.0, -1.0))
     root_w, root_sw = np.sqrt(weight), np.sqrt(SLACK_WEIGHT * weight)
+    reference, root_pull = fixed[5 : 5 + x.size], np.sqrt(fixed[5 + x.size :])
     residuals = np.concatenate(
-        [root_w * (force - median) / scale, root_sw * excess, math.sqrt(REGULARIZATION) * (x - fixed[5:])]
+        [root_w * (force - median) / scale, root_sw * excess, root_pull * (x - reference)]
     )
     scaled = jacobian / scale[:, None]
     derivative = np.vstack(
         [
             root_w[:, None] * scaled,
             (root_sw * sign)[:, None] * scaled,
-            math.sqrt(REGULARIZATION) * np.eye(x.size),
+            np.diag(root_pull),
         ]
     )
     return float(residuals @ residuals), residuals, derivative
@@ -452,11 +559,14 @@ def _polish(
     lbx: np.ndarray,
     ubx: np.ndarray,
     steps: int = 12,
+    tolerance: float = 1e-10,
+    floor: float = -math.inf,
 ) -> tuple[float, np.ndarray]:
-    """Levenberg-Marquardt steps on the least-squares cost from IPOPT's solution (only cost decreases taken).
+    """Levenberg-Marquardt steps on the least-squares cost (only cost decreases taken).
 
     IPOPT stops at its tolerance with the slacks pushed off their bound by the barrier; a few steps on the
-    cost with the optimal slacks, inside the bounds and the E1 < E2 ordering, finish the job cheaply.
+    cost with the optimal slacks, inside the bounds and the E1 < E2 ordering, finish the job cheaply. They
+    stop when a step lowers the cost by at most ``tolerance`` of it, or at a cost below ``floor``.
     Returns the cost and the parameters.
     """
     n = x.size
@@ -475,7 +585,7 @@ def _polish(
         if trial[e2] - trial[e1] >= MIN_STRAIN_GAP:
             trial_cost, trial_residuals, trial_derivative = _least_squares_cost(problem, trial, data, fixed)
             if math.isfinite(trial_cost) and trial_cost < cost:
-                converged = cost - trial_cost <= 1e-10 * cost
+                converged = cost - trial_cost <= tolerance * cost or trial_cost <= floor
                 x, cost, residuals, derivative = trial, trial_cost, trial_residuals, trial_derivative
                 damping = max(damping / 3.0, 1e-9)
                 if converged:

@@ -2,9 +2,12 @@
 
 :class:`LoadCaseFit` is the quality of a parameter set at one load case (errors to the median, inside
 fraction, worst violation, on the corridor grid of both branches); :class:`FitResult` is a calibrated set
-with its quality and IPOPT's report, as a text table and as JSON (:meth:`FitResult.save_json`,
-:func:`load_fit`). :func:`evaluate_fit` measures any parameter set against corridors. The calibration itself
-is :func:`pedcert.corridors.fit.fit_region`.
+with its quality, IPOPT's report and what the data say about each parameter (standard error, 95 % interval,
+identified or held at a prior; :mod:`pedcert.corridors.identifiability`), as a text table and as JSON
+(:meth:`FitResult.save_json`, :func:`load_fit`; format ``pedcert.corridors.FitResult/2``, which holds the
+statistics; version 1 files, without them, still read). :func:`evaluate_fit` measures any parameter set
+against corridors; :func:`select_corridors` picks and checks the corridors a region is fitted to. The
+calibration itself is :func:`pedcert.corridors.fit.fit_region`.
 """
 
 from __future__ import annotations
@@ -12,8 +15,9 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Sequence
-from dataclasses import dataclass
+import textwrap
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +28,27 @@ from pedcert.corridors.errors import CorridorInputError
 from pedcert.corridors.impactor import Impactor
 from pedcert.corridors.layer_model import DEFAULT_IMPACTOR, layer_force
 from pedcert.corridors.outputs import writing
-from pedcert.corridors.parameters import PARAMETER_UNITS, FoamParameters
+from pedcert.corridors.parameters import (
+    REGION_LOAD_CASES,
+    REGIONS,
+    FoamParameters,
+    published_parameters,
+)
 
-__all__ = ["CORRIDOR_TOLERANCE", "FitResult", "LoadCaseFit", "check_corridor", "evaluate_fit", "load_fit"]
+__all__ = [
+    "CORRIDOR_TOLERANCE",
+    "FORMAT",
+    "FitResult",
+    "LoadCaseFit",
+    "check_corridor",
+    "evaluate_fit",
+    "load_fit",
+    "select_corridors",
+]
+
+#: Format tag of the JSON of :meth:`FitResult.to_dict` (version 1, without the statistics, still reads).
+FORMAT = "pedcert.corridors.FitResult/2"
+_FORMATS = ("pedcert.corridors.FitResult/1", FORMAT)
 
 #: Largest excess over the corridor [-] (scaled by the load case's median peak force) of a solution that
 #: counts as inside it (the tolerance of :func:`evaluate_fit`'s inside fraction).
@@ -88,18 +110,43 @@ class FitResult:
     worst_violation
         Largest distance outside a corridor [N].
     status
-        IPOPT return status of the best start.
+        IPOPT return status of the best start of the free fit (the refits' runs are not reported here).
     success
         Whether IPOPT reported success for it.
     iterations
-        IPOPT iterations summed over all starts.
+        IPOPT iterations summed over all starts and refits.
     wall_time
-        Wall time of the whole fit (pre-fit, all starts) [s].
+        Wall time of the whole fit (pre-fit, all starts, assessment, refits) [s].
     objective
-        IPOPT's final objective value [-] (slacks as IPOPT left them: at an "acceptable" stop slightly above
-        the value with optimal slacks).
+        Final cost [-]: the objective with optimal slacks after the polish (the held parameters' prior
+        terms included).
     starts
-        Number of IPOPT starts.
+        Number of IPOPT starts of the free fit (before any refit with held parameters).
+    standard_errors
+        Standard error of each fitted parameter [SI] (``inf``: the data do not determine it); priors of held
+        parameters included.
+    intervals
+        95 % confidence interval (low, high) of each fitted parameter [SI], Student-t, priors included.
+    identified
+        Whether the data identify each parameter (relative 95 % half-width within +/-50 % and bounded by
+        the model itself; for a parameter held on request: with the other held ones as they are).
+    held
+        Held parameter -> ``'published'`` (Table AIV) or ``'prior'`` (the user's).
+    priors
+        Held parameter -> the prior it is held at, (value SI, relative standard deviation).
+    singular_values
+        Singular values of the residual Jacobian with respect to ln p of every parameter (no priors).
+    unidentified_directions
+        The combinations of relative parameter changes the data do not determine, e.g.
+        ``'0.98 t3 + 0.15 e2'``.
+    at_bound
+        Free parameters on a bound (or on E2 - E1 = MIN_STRAIN_GAP): their interval is not a two-sided one.
+    noise_sd
+        Standard deviation s of the scaled residuals of the free fit [-] (None: not assessed).
+    dof
+        Degrees of freedom of s, grid points minus free parameters.
+    refits
+        Number of refits with held parameters.
     """
 
     region: str
@@ -115,6 +162,29 @@ class FitResult:
     wall_time: float
     objective: float
     starts: int
+    standard_errors: Mapping[str, float] = field(default_factory=dict)
+    intervals: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    identified: Mapping[str, bool] = field(default_factory=dict)
+    held: Mapping[str, str] = field(default_factory=dict)
+    priors: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    singular_values: tuple[float, ...] = ()
+    unidentified_directions: tuple[str, ...] = ()
+    at_bound: tuple[str, ...] = ()
+    noise_sd: float | None = None
+    dof: int = 0
+    refits: int = 0
+
+    def flag(self, name: str) -> str:
+        """Return the table's flag of parameter ``name``: identified, not identified, held, or at bound."""
+        kind = self.held.get(name)
+        if kind is not None:
+            where = "held at published value" if kind == "published" else "held at prior"
+            return where if self.identified.get(name, False) else f"not identified: {where}"
+        if name in self.at_bound:
+            return "at bound"
+        if name not in self.identified:
+            return "not assessed"
+        return "identified" if self.identified[name] else "not identified"
 
     @property
     def rms_relative(self) -> float:
@@ -122,40 +192,31 @@ class FitResult:
         return max(case.rms_relative for case in self.load_cases)
 
     def table(self) -> str:
-        """Return a plain-text table of the parameters (SI and LS-DYNA units) and the fit quality."""
+        """Return a plain-text table of the parameters and the fit quality per load case.
+
+        Per parameter: the estimate (table units kPa, mm, and LS-DYNA units), standard error, 95 % interval,
+        the published value (Table AIV) and the flag (:meth:`flag`).
+        """
         dyna = self.parameters.to_lsdyna_units()
-        dyna_units = {
-            "RO": "kg/mm^3",
-            "TH": "mm",
-            "T1": "GPa",
-            "T2": "GPa",
-            "T3": "GPa",
-            "E1": "-",
-            "E2": "-",
-            "AB": "-",
-            "OF": "mm",
-        }
-        names = {
-            "RO": "density",
-            "TH": "thickness",
-            "T1": "t1",
-            "T2": "t2",
-            "T3": "t3",
-            "E1": "e1",
-            "E2": "e2",
-            "AB": "absorption",
-            "OF": "offset",
-        }
+        published = published_parameters(self.region)
+        refits = f", {self.refits} refits" if self.refits else ""
         lines = [
-            f"GV {self.region}: {self.status} ({self.iterations} IPOPT iterations, {self.starts} starts, "
-            f"{self.wall_time:.2f} s)",
-            f"{'':4}{'SI':>24}{'LS-DYNA (kg, mm, ms, GPa)':>30}",
+            f"GV {self.region}: {self.status} ({self.iterations} IPOPT iterations, {self.starts} starts"
+            f"{refits}, {self.wall_time:.2f} s)",
+            f"{'':4}{'estimate':>11} {'unit':<7}{'LS-DYNA':>12} {'unit':<8}{'std err':>10}  "
+            f"{'95 % interval':<24}{'published':>11}  flag",
         ]
-        for abbr, name in names.items():
-            si = getattr(self.parameters, name)
+        for abbr, (name, unit, factor, dyna_unit) in _DISPLAY.items():
+            value = getattr(self.parameters, name)
+            error, interval = self.standard_errors.get(name), self.intervals.get(name)
+            error_text = "-" if error is None else _number(error / factor)
+            interval_text = "-" if interval is None else _interval(interval, factor)
+            flag = "fixed (not fitted)" if name in ("density", "offset") else self.flag(name)
             lines.append(
-                f"{abbr:4}{si:>14.5g} {PARAMETER_UNITS[name]:<9}{dyna[abbr]:>20.5g} {dyna_units[abbr]}"
+                f"{abbr:4}{value / factor:>11.5g} {unit:<7}{dyna[abbr]:>12.5g} {dyna_unit:<8}"
+                f"{error_text:>10}  {interval_text:<24}{getattr(published, name) / factor:>11.5g}  {flag}"
             )
+        lines += self._statistics_notes()
         lines.append(
             f"{'load case':12}{'RMS kN':>9}{'max kN':>9}{'RMS/peak':>10}{'inside':>8}{'worst kN':>10}"
         )
@@ -170,10 +231,31 @@ class FitResult:
         )
         return "\n".join(lines)
 
+    def _statistics_notes(self) -> list[str]:
+        """Lines under the parameter table: how the intervals were made, what the data do not determine."""
+        if self.noise_sd is None:
+            return ["(no standard errors: this fit was not assessed)"]
+        notes = [
+            f"95 % intervals: Student-t ({self.dof} dof), linearised at the optimum, residual s = "
+            f"{self.noise_sd:.3g} of the median peak force; not identified: relative half-width over +/-50 % "
+            "or the model does not bound it"
+        ]
+        if self.held:
+            priors = ", ".join(
+                f"{name} {value / _FACTORS[name][0]:.5g}{_unit_suffix(name)} +/-{sd:.0%}"
+                for name, (value, sd) in self.priors.items()
+            )
+            notes.append(f"held by a prior (its information included in the intervals): {priors}")
+        if self.unidentified_directions:
+            notes.append(
+                "not determined by the data (relative changes): " + "; ".join(self.unidentified_directions)
+            )
+        return [line for note in notes for line in textwrap.wrap(note, 110, subsequent_indent="  ")]
+
     def to_dict(self) -> dict[str, object]:
-        """Return a JSON-able dict (SI values; the parameters also in LS-DYNA units)."""
+        """Return a JSON-able dict (SI; the parameters also in LS-DYNA units; a non-finite number is null)."""
         return {
-            "format": "pedcert.corridors.FitResult/1",
+            "format": FORMAT,
             "region": self.region,
             "parameters_si": self.parameters.to_dict(),
             "parameters_lsdyna_kg_mm_ms_GPa": self.parameters.to_lsdyna_units(),
@@ -188,6 +270,19 @@ class FitResult:
             "wall_time_s": self.wall_time,
             "objective": self.objective,
             "starts": self.starts,
+            "confidence": 0.95,
+            "standard_errors_si": {name: _finite(v) for name, v in self.standard_errors.items()},
+            "intervals_si": {name: [_finite(lo), _finite(hi)] for name, (lo, hi) in self.intervals.items()},
+            "identified": dict(self.identified),
+            "held": dict(self.held),
+            "priors_si_relative_sd": {name: list(prior) for name, prior in self.priors.items()},
+            "singular_values": list(self.singular_values),
+            "unidentified_directions": list(self.unidentified_directions),
+            "at_bound": list(self.at_bound),
+            "noise_sd": self.noise_sd,
+            "dof": self.dof,
+            "refits": self.refits,
+            "flags": {name: self.flag(name) for name in self.identified},
         }
 
     def save_json(self, path: str | os.PathLike[str]) -> Path:
@@ -203,6 +298,42 @@ class FitResult:
             return write_text(path, text)
 
 
+#: Table rows: abbreviation -> (field, table unit, factor of the table unit to SI, LS-DYNA unit).
+_DISPLAY = {
+    "RO": ("density", "kg/m^3", 1.0, "kg/mm^3"),
+    "TH": ("thickness", "mm", 1e-3, "mm"),
+    "T1": ("t1", "kPa", 1e3, "GPa"),
+    "T2": ("t2", "kPa", 1e3, "GPa"),
+    "T3": ("t3", "kPa", 1e3, "GPa"),
+    "E1": ("e1", "-", 1.0, "-"),
+    "E2": ("e2", "-", 1.0, "-"),
+    "AB": ("absorption", "-", 1.0, "-"),
+    "OF": ("offset", "mm", 1e-3, "mm"),
+}
+_FACTORS = {name: (factor, unit) for name, unit, factor, _ in _DISPLAY.values()}
+
+
+def _unit_suffix(name: str) -> str:
+    unit = _FACTORS[name][1]
+    return "" if unit == "-" else f" {unit}"
+
+
+def _number(value: float) -> str:
+    return f"{value:.3g}" if math.isfinite(value) else "inf"
+
+
+def _interval(interval: tuple[float, float], factor: float) -> str:
+    low, high = interval
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return "unbounded"
+    return f"[{low / factor:.4g}, {high / factor:.4g}]"
+
+
+def _finite(value: float) -> float | None:
+    """JSON has no infinity: non-finite numbers are written as null."""
+    return float(value) if math.isfinite(value) else None
+
+
 _NUMBERS = ("rms_error_N", "max_error_N", "inside_fraction", "worst_violation_N", "wall_time_s", "objective")
 _CASE_NUMBERS = ("rms_error", "max_error", "peak_median_force", "inside_fraction", "worst_violation")
 
@@ -213,8 +344,8 @@ def _is_number(value: object) -> bool:
 
 def _fit_from_dict(data: object) -> FitResult:
     """Build a FitResult from the JSON of :meth:`FitResult.to_dict`; ValueError/KeyError/TypeError if not."""
-    if not isinstance(data, dict) or data.get("format") != "pedcert.corridors.FitResult/1":
-        raise ValueError("no 'format': 'pedcert.corridors.FitResult/1' entry")
+    if not isinstance(data, dict) or data.get("format") not in _FORMATS:
+        raise ValueError(f"no 'format': '{FORMAT}' entry")
     bad = [key for key in _NUMBERS if not _is_number(data[key])]
     bad += [key for key in ("iterations", "starts") if not isinstance(data[key], int) or data[key] < 0]
     bad += [key for key in ("region", "status") if not isinstance(data[key], str)]
@@ -248,7 +379,72 @@ def _fit_from_dict(data: object) -> FitResult:
         wall_time=data["wall_time_s"],
         objective=data["objective"],
         starts=data["starts"],
+        **(_statistics_from_dict(data) if data["format"] != _FORMATS[0] else {}),
     )
+
+
+def _number_or_none(value: object, missing: float) -> float:
+    """Return a JSON number as a float, ``missing`` for null (how to_dict writes a non-finite one)."""
+    if value is None:
+        return missing
+    if not _is_number(value):
+        raise TypeError(f"not a number: {value!r}")
+    return float(value)
+
+
+def _mapping(data: dict, key: str) -> dict:
+    value = data[key]
+    if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+        raise TypeError(f"wrong type of {key}")
+    return value
+
+
+def _strings(data: dict, key: str) -> tuple[str, ...]:
+    value = data[key]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise TypeError(f"wrong type of {key}")
+    return tuple(value)
+
+
+def _statistics_from_dict(data: dict) -> dict[str, object]:
+    """Return the identifiability fields of a version 2 fit document (TypeError/KeyError if malformed)."""
+    intervals = {}
+    for name, pair in _mapping(data, "intervals_si").items():
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise TypeError(f"interval of {name} is not [low, high]")
+        intervals[name] = (_number_or_none(pair[0], -math.inf), _number_or_none(pair[1], math.inf))
+    priors = {}
+    for name, pair in _mapping(data, "priors_si_relative_sd").items():
+        if not isinstance(pair, list) or len(pair) != 2 or not all(_is_number(v) for v in pair):
+            raise TypeError(f"prior of {name} is not [value, relative_sd]")
+        priors[name] = (float(pair[0]), float(pair[1]))
+    identified, held = _mapping(data, "identified"), _mapping(data, "held")
+    if not all(isinstance(v, bool) for v in identified.values()):
+        raise TypeError("wrong type of identified")
+    if not all(v in ("published", "prior") for v in held.values()):
+        raise ValueError("held entries must be 'published' or 'prior'")
+    singular = data["singular_values"]
+    if not isinstance(singular, list) or not all(_is_number(v) for v in singular):
+        raise TypeError("wrong type of singular_values")
+    for key in ("dof", "refits"):
+        if not isinstance(data[key], int) or isinstance(data[key], bool) or data[key] < 0:
+            raise TypeError(f"wrong type of {key}")
+    noise = data["noise_sd"]
+    return {
+        "standard_errors": {
+            name: _number_or_none(v, math.inf) for name, v in _mapping(data, "standard_errors_si").items()
+        },
+        "intervals": intervals,
+        "identified": dict(identified),
+        "held": dict(held),
+        "priors": priors,
+        "singular_values": tuple(float(v) for v in singular),
+        "unidentified_directions": _strings(data, "unidentified_directions"),
+        "at_bound": _strings(data, "at_bound"),
+        "noise_sd": None if noise is None else _number_or_none(noise, math.inf),
+        "dof": data["dof"],
+        "refits": data["refits"],
+    }
 
 
 def load_fit(path: str | os.PathLike[str]) -> FitResult:
@@ -277,6 +473,66 @@ def load_fit(path: str | os.PathLike[str]) -> FitResult:
             fix="write it with 'pedcert corridors fit ... -o fit.json' or FitResult.save_json()",
             file=path,
         ) from None
+
+
+def select_corridors(
+    region: str, corridors: Sequence[Corridor] | dict[str, Corridor], load_cases: Sequence[str] | None
+) -> list[Corridor]:
+    """Return the corridors to fit ``region`` to (checked), from a sequence or a corridors dict."""
+    if region not in REGIONS:
+        raise CorridorInputError("unknown GV region", value=region, fix=f"use one of {', '.join(REGIONS)}")
+    if isinstance(corridors, dict):
+        if load_cases:
+            wanted = tuple(load_cases)
+        else:  # the region's load cases that are present
+            wanted = tuple(case for case in REGION_LOAD_CASES[region] if case in corridors)
+        missing = [case for case in wanted if case not in corridors]
+        if not wanted or missing:
+            raise CorridorInputError(
+                f"no corridor of the load case(s) to fit the {region} to",
+                value=missing or list(wanted),
+                fix=f"give curves of {', '.join(wanted) or 'some load case'} (or choose --load-cases)",
+            )
+        selected = [corridors[case] for case in wanted]
+    else:
+        selected = list(corridors)
+    if not selected:
+        raise CorridorInputError("no corridors to fit", value=[], fix="pass at least one corridor")
+    for corridor in selected:
+        check_corridor(corridor)
+    return selected
+
+
+def _data_blocks(corridors: Sequence[Corridor]) -> tuple[np.ndarray, np.ndarray]:
+    """Return the data of the loading and of the unloading points (rows: see FitProblem.DATA_ROWS)."""
+    total = sum(c.loading.deflection.size + c.unloading.deflection.size for c in corridors)
+    blocks: dict[str, list[np.ndarray]] = {"loading": [], "unloading": []}
+    for corridor in corridors:
+        scale = max(corridor.peak_median_force, 1.0)
+        for name, band in (("loading", corridor.loading), ("unloading", corridor.unloading)):
+            n = band.deflection.size
+            d_max = np.zeros(n) if name == "loading" else band.turn
+            blocks[name].append(
+                np.vstack(
+                    [
+                        band.deflection,
+                        d_max,
+                        band.median,
+                        band.lower,
+                        band.upper,
+                        np.full(n, scale),
+                        np.full(n, 1.0 / total),
+                    ]
+                )
+            )
+    return tuple(np.hstack(blocks[name]) for name in ("loading", "unloading"))
+
+
+def _padded(block: np.ndarray, size: int) -> np.ndarray:
+    padding = np.tile(
+        np.array([[0.01], [0.0], [0.0], [-1e12], [1e12], [1.0], [0.0]]), (1, size - block.shape[1])
+    )
+    return np.hstack([block, padding])
 
 
 def check_corridor(corridor: Corridor) -> None:

@@ -29,8 +29,9 @@ from pedcert.corridors.fit import (
     _polish,
     _to_variables,
     fit_problem,
+    fixed_vector,
 )
-from pedcert.corridors.layer_model import layer_config
+from pedcert.corridors.layer_model import DEFAULT_IMPACTOR
 from pedcert.corridors.prefit import prefit
 
 FITTED_REGIONS = [region for region, cases in REGION_LOAD_CASES.items() if cases]
@@ -61,8 +62,9 @@ def test_objective_gradient_matches_finite_differences(demo_corridors):
     data = np.hstack([_padded(load, problem.n_load), _padded(unload, problem.size - problem.n_load)])
     start = published_parameters("bumper")
     x0 = _to_variables(start)
-    fixed = np.concatenate([[start.offset], layer_config("bumper"), x0])
     rng = np.random.default_rng(7)
+    # Per-variable pull weights (the regularization, or a held parameter's prior) are part of the objective.
+    fixed = fixed_vector(start, DEFAULT_IMPACTOR, x0, rng.uniform(1e-5, 1e-3, x0.size))
     for _ in range(3):
         x = x0 + rng.normal(0.0, 0.05, x0.size)
         s = np.abs(rng.normal(0.0, 0.01, problem.size))
@@ -151,12 +153,15 @@ def test_grill_needs_chosen_load_cases(demo_corridors):
 
 
 def test_restarts_run_only_while_the_fit_leaves_the_corridor(demo_corridors):
-    quick = fit_region("bumper", demo_corridors)
+    # The restarts belong to the free fit (before the identifiability refits): compare that.
+    quick = fit_region("bumper", demo_corridors, identifiability=False)
     assert quick.starts == 1 and quick.inside_fraction == 1.0
-    full = fit_region("bumper", demo_corridors, restart_when_inside=True)
+    full = fit_region("bumper", demo_corridors, restart_when_inside=True, identifiability=False)
     assert full.starts == 3
     # The restarts find nothing better here (the same minimum, to IPOPT's tolerance).
     assert quick.objective == pytest.approx(full.objective, rel=1e-6)
+    held, held_full = (fit_region("bumper", demo_corridors, restart_when_inside=f) for f in (False, True))
+    assert held.held == held_full.held and held.objective == pytest.approx(held_full.objective, rel=1e-4)
 
 
 def test_polish_never_raises_the_least_squares_cost(demo_corridors):
@@ -168,7 +173,7 @@ def test_polish_never_raises_the_least_squares_cost(demo_corridors):
     data = np.hstack([_padded(load_block, n_load), _padded(unload_block, n_unload)])
     template = published_parameters("bonnet")
     x0 = _to_variables(template)
-    fixed = np.concatenate([[template.offset], layer_config("bonnet"), x0])
+    fixed = fixed_vector(template, DEFAULT_IMPACTOR, x0)
     low = np.array([_bound(n, 0) for n in FREE_PARAMETERS] + [0.0] * problem.size)
     high = np.array([_bound(n, 1) for n in FREE_PARAMETERS] + [np.inf] * problem.size)
     before = _least_squares_cost(problem, x0, data, fixed)[0]
