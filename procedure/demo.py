@@ -48,11 +48,8 @@ from pedcert.corridors import (
 )
 from pedcert.corridors.dyna import write_deck
 from pedcert.corridors.plots import plot_corridors, save_figure
-from pedcert.errors import PedcertError
 from pedcert.impact import (
     CATEGORIES,
-    DEFAULT_DT,
-    OUTPUT_DT,
     GenericVehicle,
     HeadImpactWarning,
     ImpactResult,
@@ -62,34 +59,33 @@ from pedcert.impact.cli import write_run_outputs
 from pedcert.impact.filters import CFC_CONTACT_FORCE, CFC_HEAD_ACCELERATION, filters_available
 from pedcert.impact.isomme import INSTALL_LINE
 from pedcert.impact.plots import plot_energy, plot_filtered_signals
-from pedcert.impact.result import read_summary
 from pedcert.posture import PostureResult, posture_targets, solve_posture
 from pedcert.posture.plot import plot_posture
 from pedcert.procedure.acceptance import (
-    ENERGY_ERROR_LIMIT,
     HCT_TOLERANCE_BAND,
-    ReferenceCheck,
     ToleranceBand,
     check_against_reference,
     reference_hct_ms,
 )
-from pedcert.procedure.cases import CASE_COLUMNS, CaseSettings, PostureSpec
+from pedcert.procedure.cases import CaseSettings, PostureSpec
+from pedcert.procedure.demo_report import (
+    corridor_blocks,
+    matrix_blocks,
+    posture_blocks,
+    settings_rows,
+    single_run_blocks,
+    sizes_blocks,
+    summary_blocks,
+    user_files,
+    warning_blocks,
+)
+from pedcert.procedure.hct_wad import HctWadResult, run_hct_wad
 from pedcert.procedure.matrix import SPEEDS_KMH, MatrixResult, run_matrix
 from pedcert.procedure.plots import plot_hct_vs_speed
 from pedcert.procedure.provenance import Provenance, collect_provenance
-from pedcert.procedure.report import Block, Bullets, Image, Section, Table, Text, write_report
+from pedcert.procedure.report import Section, Text, write_report
 from pedcert.procedure.report_blocks import (
-    LSDYNA_UNITS_NOTE,
     assumptions,
-    energy_table,
-    energy_verdict,
-    fit_notes,
-    fit_parameter_table,
-    fit_quality_table,
-    peak_force_table,
-    posture_table,
-    reference_table,
-    run_numbers_table,
 )
 from pedcert.procedure.sweep import ExecutionSettings
 
@@ -104,10 +100,9 @@ REPORT_SECTIONS: tuple[str, ...] = (
     "Posture",
     "Load-case matrix",
     "Single run: FC at 40 km/h",
+    "Pedestrian sizes: HCT against head WAD",
     "Warnings and failures",
 )
-#: Units of the report, one per quantity.
-UNITS = "time ms, length mm, speed km/h, force kN, acceleration g, energy J, foam stiffness kPa"
 
 
 @dataclass(frozen=True)
@@ -166,6 +161,8 @@ class DemoContext:
         Impact step: the FC 40 km/h run.
     filtered : bool
         Impact step: whether the CFC-filtered plots could be drawn (pyisomme installed).
+    hct_wad : HctWadResult | None
+        Sizes step: HCT against head WAD of the four pedestrian sizes on FC at 40 km/h.
     matrix : MatrixResult | None
         Report step: the load-case matrix.
     provenance : Provenance | None
@@ -186,6 +183,7 @@ class DemoContext:
     posture: PostureResult | None = None
     impact_run: ImpactResult | None = None
     filtered: bool = False
+    hct_wad: HctWadResult | None = None
     matrix: MatrixResult | None = None
     provenance: Provenance | None = None
     figures: dict[str, list[tuple[Path, str]]] = field(default_factory=dict)
@@ -281,6 +279,32 @@ def posture_step(context: DemoContext) -> str:
     )
 
 
+def sizes_step(context: DemoContext) -> str:
+    """HCT against head WAD of the four pedestrian sizes on FC at 40 km/h (Euro NCAP's graph), line and plot.
+
+    Each run stops 5 ms after the first head contact (HCT and the head impact point are complete then).
+    """
+    result = run_hct_wad(
+        context.out_dir / "hct_wad",
+        vehicle="FC",
+        speed_kmh=40.0,
+        settings=CaseSettings(options={"stop_after_head_impact": 0.005}),
+        execution=context.settings.execution,
+    )
+    context.hct_wad = result
+    context.add_figure(
+        "sizes",
+        result.out_dir / "hct_wad.png",
+        "HCT against the head's wrap-around distance (taut tape, Euro NCAP) of the 6YO, AF05, AM50 and AM95 "
+        "on FC at 40 km/h; the line is fitted to the sizes whose head lands on the bonnet",
+    )
+    line = "no line (fewer than two sizes on the bonnet)"
+    if result.line is not None:
+        line = f"HCT = {result.line.slope_ms_per_mm:.4f} WAD {result.line.intercept_ms:+.1f} ms"
+    points = ", ".join(f"{p.size} {p.hct_ms:.1f} ms" for p in result.points if p.hct_ms is not None)
+    return f"sizes on FC 40 km/h: {points}; {line} -> {result.out_dir}"
+
+
 def impact_step(context: DemoContext) -> str:
     posture = context.posture or solve_posture(posture_targets("THUMS", 3))
     context.posture = posture
@@ -345,292 +369,6 @@ def impact_step(context: DemoContext) -> str:
     return f"FC 40 km/h THUMS:3: {hct}{wad} -> {out}{note}"
 
 
-def _images(context: DemoContext, step: str) -> list[Block]:
-    return [
-        Image.from_file(path, caption) for path, caption in context.figures.get(step, []) if path.is_file()
-    ]
-
-
-def _case_settings(context: DemoContext) -> CaseSettings:
-    return context.settings.matrix_settings or CaseSettings()
-
-
-def _settings_rows(context: DemoContext, spec: PostureSpec) -> list[tuple[str, str, str, str]]:
-    """Every setting that decides the results: (setting, load-case matrix, single run, unit)."""
-    settings = context.settings
-    case = _case_settings(context)
-    run = context.impact_run
-    missing = "step did not run"
-
-    def single(value: object) -> str:
-        return missing if run is None else str(value)
-
-    options = ", ".join(f"{k}={v}" for k, v in sorted(case.options.items())) or "none"
-    interval = None if run is None or len(run.time) < 2 else 1e3 * float(run.time[1] - run.time[0])
-    posture = spec.label if spec.digest is None else f"{spec.label} (solved posture, sha256 {spec.digest})"
-    return [
-        ("vehicles", ", ".join(settings.vehicles), single(run and run.vehicle), ""),
-        (
-            "impact speeds",
-            ", ".join(f"{v:g}" for v in settings.speeds_kmh),
-            single(run and f"{3.6 * run.speed:g}"),
-            "km/h",
-        ),
-        ("posture", posture, single(run and run.posture), ""),
-        ("friction pedestrian-vehicle", f"{case.friction:g}", single(run and f"{run.friction:g}"), "-"),
-        (
-            "friction pedestrian-ground",
-            f"{case.ground_friction:g}",
-            single(run and f"{run.ground_friction:g}"),
-            "-",
-        ),
-        (
-            "integrator time step dt",
-            f"{case.dt_ms if case.dt_ms is not None else 1e3 * DEFAULT_DT:g}",
-            single(run and f"{1e3 * run.dt:g}"),
-            "ms",
-        ),
-        ("end time", f"{case.t_end_ms:g}", single(run and f"{1e3 * run.t_end:g}"), "ms"),
-        ("output interval", f"{1e3 * OUTPUT_DT:g}", single(interval and f"{interval:g}"), "ms"),
-        ("further simulate options", options, single("none"), "SI" if case.options else ""),
-        (
-            "vehicle profiles",
-            case.vehicle_file or "embedded gv_profiles.toml",
-            single("embedded gv_profiles.toml"),
-            "",
-        ),
-        (
-            "foam of the vehicles",
-            "published Table AIV (GenericVehicle.load)",
-            single("published Table AIV (GenericVehicle.load)"),
-            "",
-        ),
-        (
-            "joint resistance",
-            "calibrated default (CALIBRATION)",
-            single("calibrated default (CALIBRATION)"),
-            "",
-        ),
-        ("HCT tolerance band", settings.hct_band.label, "", "of the reference HCT"),
-        (
-            "CFC filter classes (plots and peaks only)",
-            "",
-            f"forces CFC {CFC_CONTACT_FORCE}, head acceleration CFC {CFC_HEAD_ACCELERATION}"
-            if context.filtered
-            else "none (pyisomme missing)",
-            "",
-        ),
-    ]
-
-
-def _user_files(context: DemoContext) -> dict[str, Path]:
-    files = dict(context.user_files)
-    case = _case_settings(context)
-    if case.vehicle_file is not None:
-        files.setdefault("vehicle file of the matrix", Path(case.vehicle_file))
-    return files
-
-
-def _summary_blocks(
-    context: DemoContext,
-    spec: PostureSpec,
-    matrix: MatrixResult,
-    seconds: float,
-    checks: Sequence[ReferenceCheck],
-) -> list[Block]:
-    ok = [r for r in matrix.rows if r.hct_ms is not None]
-    sweep = matrix.sweep
-    executor = sweep.executor if sweep is not None else "no executor"
-    intro = (
-        "The whole procedure on the embedded data: demo-fleet stiffness corridors and GV foam fit, the "
-        f"{spec.label} posture by inverse kinematics, one FC 40 km/h run in detail, and the load-case matrix "
-        f"of {len(matrix.rows)} cases ({len(ok)} with head impact) run on {executor} in {seconds:.1f} s. "
-        f"Units: {UNITS}."
-    )
-    blocks: list[Block] = [Text(intro)]
-    band = context.settings.hct_band
-    passed = [c for c in checks if c.passed]
-    items = []
-    if checks:
-        verdict = "all inside" if len(passed) == len(checks) else f"{len(checks) - len(passed)} OUTSIDE"
-        items.append(
-            f"FC reference check ({spec.model}, procedure section 6): {len(passed)} of {len(checks)} cases "
-            f"inside the band {band.label} ({verdict}). This checks the calibration only; other vehicles are "
-            "predictions."
-        )
-    else:
-        items.append(f"FC reference check: no reference HCT for model {spec.model} in this matrix.")
-    if sweep is not None:
-        items.append(
-            f"Load-case matrix: {len(sweep.computed)} cases computed now, {len(sweep.resumed)} resumed from "
-            f"an earlier run with the same settings, {len(sweep.failures)} failed (see Warnings and "
-            "failures)."
-        )
-    run = context.impact_run
-    if run is not None:
-        hct = "no head impact" if run.hct is None else f"HCT {1e3 * run.hct:.1f} ms"
-        items.append(
-            f"Single run {run.vehicle} {3.6 * run.speed:.0f} km/h: {hct}; energy balance error "
-            f"{100 * run.energy_error_fraction:.2f} % of the pedestrian's kinetic energy (limit "
-            f"{100 * ENERGY_ERROR_LIMIT:g} %); {len(run.warnings)} warning(s)."
-        )
-    items.append(
-        "Read the sections 'Assumptions and limits' (synthetic demo fleet, representative GV profiles, what "
-        "is validated, what depends on dt) and 'Warnings and failures' before signing."
-    )
-    blocks.append(Bullets(items))
-    if context.skipped:
-        blocks.append(Text("Left out of this run: " + "; ".join(context.skipped) + ".", css_class="warn"))
-    return blocks
-
-
-def _corridor_blocks(context: DemoContext) -> list[Block]:
-    if not context.foam_fits:
-        blocks: list[Block] = [Text("The corridors step wrote no results in this run.", css_class="warn")]
-        return blocks + _images(context, "corridors")
-    blocks = [
-        Text(LSDYNA_UNITS_NOTE),
-        fit_quality_table(context.foam_fits),
-        fit_parameter_table(context.foam_fits),
-    ]
-    notes = fit_notes(context.foam_fits)
-    if notes is not None:
-        blocks.append(notes)
-    return blocks + _images(context, "corridors")
-
-
-def _posture_blocks(context: DemoContext, spec: PostureSpec) -> list[Block]:
-    if context.posture is None:
-        return [
-            Text(
-                f"The posture step did not run in this report; the matrix used posture {spec.label} from the "
-                "posture table (solved on each worker).",
-                css_class="warn",
-            )
-        ]
-    return [
-        Text(
-            f"Posture {spec.label}, positioned by inverse kinematics; every target is measured from "
-            "landmarks (lengths in mm, angles in deg)."
-        ),
-        posture_table(context.posture),
-        *_images(context, "posture"),
-    ]
-
-
-def _matrix_blocks(
-    context: DemoContext, spec: PostureSpec, matrix: MatrixResult, checks: Sequence[ReferenceCheck]
-) -> list[Block]:
-    out = context.out_dir
-    band = context.settings.hct_band
-    blocks: list[Block] = [
-        Table(
-            CASE_COLUMNS,
-            [r.cells() for r in matrix.rows],
-            caption="load-case matrix: HCT = H - C with C (first increase of the bumper contact force) and H "
-            "(first non-zero head-vehicle contact force), head wrap-around distance and head impact speed "
-            "relative to the vehicle, per vehicle and speed",
-        )
-    ]
-    if checks:
-        blocks.append(reference_table(checks, spec.model, band))
-    else:
-        blocks.append(
-            Text(f"No full-FE reference HCT for model {spec.model} in this matrix.", css_class="warn")
-        )
-    blocks.append(
-        Image.from_file(
-            out / "hct_vs_speed.png",
-            f"Head contact time HCT = H - C [ms] against impact speed [km/h], one line per generic vehicle, "
-            f"posture {spec.label}; open diamonds: the full-FE {spec.model} reference of procedure section 6 "
-            f"(FC only), error bars and shading: the tolerance band {band.label}.",
-        )
-    )
-    blocks.append(
-        Image.from_file(
-            matrix.out_dir / "trajectories.png",
-            "Sensor trajectories (x, z) [mm] of every case in the stationary-vehicle view, rows vehicles, "
-            "columns speeds: head centre HC red, the other sensors grey, the head impact circled, the "
-            "vehicle midsection outline grey.",
-        )
-    )
-    return blocks
-
-
-def _single_run_blocks(context: DemoContext) -> list[Block]:
-    run = context.impact_run
-    if run is None:
-        return [Text("The impact step did not run in this report.", css_class="warn")]
-    blocks: list[Block] = [run_numbers_table(run, context.filtered), peak_force_table(run, context.filtered)]
-    if not context.filtered:
-        blocks.append(
-            Text(
-                f"Filtered values and curves need pyisomme; install it with: {INSTALL_LINE}", css_class="warn"
-            )
-        )
-    blocks += _images(context, "impact")
-    blocks += [energy_table(run), energy_verdict(run)]
-    blocks += _images(context, "energy")
-    if run.warnings:
-        blocks.append(Bullets([f"warning of the run: {w}" for w in run.warnings], css_class="warn"))
-    else:
-        blocks.append(Text("The run reported no warnings."))
-    return blocks
-
-
-def _finished_utc(folder: Path | None) -> str | None:
-    """When a finished case was computed (its ``case.json``), None when that cannot be read."""
-    if folder is None:
-        return None
-    try:
-        value = json.loads((folder / "case.json").read_text(encoding="utf-8")).get("finished_utc")
-    except (OSError, ValueError, AttributeError):
-        return None
-    return value if isinstance(value, str) else None
-
-
-def _warning_blocks(context: DemoContext, matrix: MatrixResult) -> list[Block]:
-    items: list[str] = []
-    run = context.impact_run
-    if run is not None:
-        items += [f"single run {run.vehicle} {3.6 * run.speed:.0f} km/h: {w}" for w in run.warnings]
-    for row in matrix.rows:
-        folder = matrix.case_folder(row.vehicle, row.speed_kmh)
-        if row.status.startswith("failed"):
-            continue
-        try:
-            case_warnings = read_summary(folder).get("warnings", [])
-        except PedcertError as error:
-            items.append(
-                f"matrix case {row.vehicle} {row.speed_kmh:g} km/h: its summary cannot be read ({error})"
-            )
-            continue
-        items += [f"matrix case {row.vehicle} {row.speed_kmh:g} km/h: {w}" for w in case_warnings]
-    sweep = matrix.sweep
-    if sweep is not None:
-        items += [f"matrix case {o.key} FAILED: {o.error}" for o in sweep.failures]
-        items += [f"matrix case {o.key} recomputed: {o.note}" for o in sweep.outcomes if o.note]
-        if sweep.resumed:
-            finished = sorted(filter(None, (_finished_utc(o.folder) for o in sweep.resumed)))
-            when = f" (finished {finished[0]} to {finished[-1]})" if finished else ""
-            items.append(
-                f"{len(sweep.resumed)} matrix case(s) resumed from an earlier run{when}: the sweep checks "
-                "their settings, not the pedcert version or revision that computed them; delete "
-                f"{matrix.out_dir} and rerun to compute every case with this revision"
-            )
-    items += [f"left out: {note}" for note in context.skipped]
-    blocks: list[Block] = []
-    if items:
-        blocks.append(Bullets(items, css_class="warn"))
-    else:
-        blocks.append(
-            Text("None: no run warned, no matrix case failed or was recomputed, nothing was left out.")
-        )
-    if sweep is not None and (sweep.failures or any(o.note for o in sweep.outcomes)):
-        blocks.append(Text(sweep.summary(), preformatted=True))
-    return blocks
-
-
 def report_step(context: DemoContext) -> str:
     """Run the load-case matrix, then write ``report.html`` with every step's tables and figures."""
     out = context.out_dir
@@ -659,15 +397,15 @@ def report_step(context: DemoContext) -> str:
     )
     provenance = collect_provenance(
         context.command,
-        _settings_rows(context, spec),
+        settings_rows(context, spec),
         ("setting", "load-case matrix", "single run", "unit"),
-        _user_files(context),
+        user_files(context),
     )
     context.provenance = provenance
     write_text(out / "provenance.json", json.dumps(provenance.to_dict(), indent=2) + "\n")
     fitted = list(context.foam_fits)
     blocks = {
-        "Summary": _summary_blocks(context, spec, matrix, seconds, checks),
+        "Summary": summary_blocks(context, spec, matrix, seconds, checks),
         "Provenance": [
             Text(
                 "What made this report and what decides its numbers; the same record is in provenance.json "
@@ -682,11 +420,12 @@ def report_step(context: DemoContext) -> str:
                 "fleet above is written to gv_foam.k but not used by the impact runs",
             )
         ],
-        "Stiffness corridors and GV foam fit": _corridor_blocks(context),
-        "Posture": _posture_blocks(context, spec),
-        "Load-case matrix": _matrix_blocks(context, spec, matrix, checks),
-        "Single run: FC at 40 km/h": _single_run_blocks(context),
-        "Warnings and failures": _warning_blocks(context, matrix),
+        "Stiffness corridors and GV foam fit": corridor_blocks(context),
+        "Posture": posture_blocks(context, spec),
+        "Load-case matrix": matrix_blocks(context, spec, matrix, checks),
+        "Single run: FC at 40 km/h": single_run_blocks(context),
+        "Pedestrian sizes: HCT against head WAD": sizes_blocks(context),
+        "Warnings and failures": warning_blocks(context, matrix),
     }
     sections = [Section(title, blocks[title]) for title in REPORT_SECTIONS]
     report = write_report(
@@ -713,6 +452,7 @@ DEMO_PLAN: tuple[DemoStep, ...] = (
     ),
     DemoStep("posture", "THUMS posture 3 by inverse kinematics", posture_step),
     DemoStep("impact", "FC at 40 km/h: HCT, trajectories, contact forces", impact_step),
+    DemoStep("sizes", "6YO, AF05, AM50, AM95 on FC at 40 km/h: HCT against head WAD", sizes_step),
     DemoStep("report", "12-case load-case matrix and the self-contained out/report.html", report_step),
 )
 

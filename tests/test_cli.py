@@ -134,4 +134,4 @@ def test_a_failing_demo_step_is_one_line_and_exit_2(tmp_path, capsys, monkeypatc
 
 
 def test_the_demo_plan_covers_the_procedure():
-    assert [step.name for step in demo.DEMO_PLAN] == ["corridors", "posture", "impact", "report"]
+    assert [step.name for step in demo.DEMO_PLAN] == ["corridors", "posture", "impact", "sizes", "report"]

@@ -13,11 +13,11 @@ from pedcert.posture import PostureResult, posture_targets, solve_posture
 from pedcert.procedure.demo import (
     REPORT_SECTIONS,
     DemoContext,
-    _single_run_blocks,
     corridors_step,
     impact_step,
     posture_step,
 )
+from pedcert.procedure.demo_report import single_run_blocks
 from pedcert.procedure.report import Image, Section, render_report
 from pedcert.procedure.report_blocks import peak_force_table, run_numbers_table
 
@@ -97,7 +97,7 @@ def test_single_run_tables_raw_and_filtered(impact):
     assert forces["windscreen"][1] == "rigid"
     # Without pyisomme the single-run section shows raw values and says how to get the filtered ones.
     unfiltered = dataclasses.replace(context, filtered=False)
-    page = render_report("t", [Section(REPORT_SECTIONS[6], _single_run_blocks(unfiltered))])
+    page = render_report("t", [Section(REPORT_SECTIONS[6], single_run_blocks(unfiltered))])
     assert "Filtered values and curves need pyisomme; install it with: pip install" in page
     if importlib.util.find_spec("pyisomme") is not None:
         filtered = {row[0]: row for row in peak_force_table(run, filtered=True).rows}
@@ -109,5 +109,21 @@ def test_single_run_tables_raw_and_filtered(impact):
             < float(numbers["peak head acceleration, CFC 1000"][1])
             <= float(numbers["peak head acceleration, raw"][1])
         )
-    blocks = _single_run_blocks(context)
+    blocks = single_run_blocks(context)
     assert sum(isinstance(b, Image) for b in blocks) == 4
+
+
+def test_sizes_step_writes_the_hct_wad_graph_and_its_section(tmp_path):
+    from pedcert.procedure.demo import DemoSettings, sizes_step
+    from pedcert.procedure.demo_report import sizes_blocks
+    from pedcert.procedure.sweep import ExecutionSettings
+
+    context = DemoContext(tmp_path, DemoSettings(execution=ExecutionSettings(workers=2, progress=False)))
+    summary = sizes_step(context)
+    assert summary.startswith("sizes on FC 40 km/h: 6YO") and "\n" not in summary
+    for name in ("hct_wad.png", "hct_wad.csv"):
+        assert (tmp_path / "hct_wad" / name).is_file(), name
+    hcts = [p.hct_ms for p in context.hct_wad.points]
+    assert hcts == sorted(hcts), "HCT rises with stature"
+    page = render_report("t", [Section(REPORT_SECTIONS[7], sizes_blocks(context))])
+    assert "HCT and head WAD per pedestrian size" in page and page.count("data:image/png;base64,") == 1

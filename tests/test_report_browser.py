@@ -64,7 +64,7 @@ def demo(tmp_path_factory):
         execution=ExecutionSettings(workers=1, progress=False),
     )
     steps = list(run_demo(out, settings, command="pedcert demo -o out (test_report_browser)"))
-    assert [step.name for step, _, _ in steps] == ["corridors", "posture", "impact", "report"]
+    assert [step.name for step, _, _ in steps] == ["corridors", "posture", "impact", "sizes", "report"]
     return out
 
 
