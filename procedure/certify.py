@@ -45,6 +45,7 @@ import numpy as np
 from pedcert.atomic import check_output_file, write_text
 from pedcert.impact.reference import REFERENCE_HCT, REFERENCE_POSTURE
 from pedcert.impact.vehicle import CATEGORIES
+from pedcert.procedure.acceptance import HCT_TOLERANCE_BAND
 from pedcert.procedure.cases import case_key
 from pedcert.procedure.comparison import compare_responses
 from pedcert.procedure.errors import ComparisonInputError, ComparisonWarning
@@ -69,8 +70,9 @@ __all__ = [
     "published_reference",
 ]
 
-#: Default HCT band: the candidate's HCT may lie 7 % below to 3.5 % above the reference's (fractions).
-DEFAULT_HCT_BAND = (-0.07, 0.035)
+#: Default HCT band (fractions below and above the reference's HCT): the one of the report,
+#: :data:`pedcert.procedure.acceptance.HCT_TOLERANCE_BAND` (-7 % / +3.5 %, a project assumption).
+DEFAULT_HCT_BAND = (HCT_TOLERANCE_BAND.lower, HCT_TOLERANCE_BAND.upper)
 #: The reference spelling of the published values: ``published`` (THUMS) or ``published:GHBMC``.
 PUBLISHED = "published"
 _NOT_AVAILABLE = "not available"
