@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 from pathlib import Path
@@ -31,3 +32,24 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 def repo_root() -> Path:
     """The repository's top folder."""
     return REPO
+
+
+class FullDisk:
+    """``os`` as :mod:`pedcert.atomic` sees it on a full disk: the named calls raise ENOSPC, the rest is os.
+
+    Install it with ``monkeypatch.setattr(pedcert.atomic, "os", FullDisk("replace", "fsync"))``: a sync or a
+    rename into place then fails as it does when the disk fills up.
+    """
+
+    def __init__(self, *failing: str) -> None:
+        self.failing = failing or ("replace",)
+
+    def __getattr__(self, name: str):
+        if name not in self.failing:
+            return getattr(os, name)
+
+        def full(*args, **kwargs):
+            filename = str(args[1]) if name == "replace" and len(args) > 1 else None
+            raise OSError(errno.ENOSPC, "No space left on device", filename)
+
+        return full

@@ -7,7 +7,6 @@ mutated files to every corridors reader (only a clean :class:`PedcertError` may 
 
 from __future__ import annotations
 
-import errno
 import io
 import json
 import os
@@ -26,6 +25,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pedcert.atomic
+from conftest import FullDisk
 from pedcert import cli
 from pedcert.corridors import (
     CorridorInputError,
@@ -84,22 +84,6 @@ def _corridors_text(tmp: Path) -> str:
 def _write(path: Path, content: str | bytes) -> Path:
     path.write_bytes(content if isinstance(content, bytes) else content.encode())
     return path
-
-
-class _FullDisk:
-    """``pedcert.atomic.os`` on a full disk: syncing a file and renaming it into place fail with ENOSPC."""
-
-    def __init__(self, real) -> None:
-        self._real = real
-
-    def __getattr__(self, name: str):
-        return getattr(self._real, name)
-
-    def fsync(self, fd: int) -> None:
-        raise OSError(errno.ENOSPC, "No space left on device")
-
-    def replace(self, src, dst) -> None:
-        raise OSError(errno.ENOSPC, "No space left on device")
 
 
 def _tree(root: Path) -> dict[str, tuple[bool, int, bytes]]:
@@ -357,7 +341,7 @@ def test_each_fault_is_one_line_exit_2_and_leaves_nothing(
         else:
             monkeypatch.chdir(work)
             if mode == "full":
-                monkeypatch.setattr(pedcert.atomic, "os", _FullDisk(os))
+                monkeypatch.setattr(pedcert.atomic, "os", FullDisk("fsync", "replace"))
             code = cli.main(argv)
             err = capsys.readouterr().err
         assert code == 2, (description, err)
@@ -582,7 +566,7 @@ def test_read_curves_takes_one_path_or_a_list(tmp_path):
 
 
 def test_writers_report_a_full_disk_and_leave_nothing(tmp_path, monkeypatch):
-    monkeypatch.setattr(pedcert.atomic, "os", _FullDisk(os))
+    monkeypatch.setattr(pedcert.atomic, "os", FullDisk("fsync", "replace"))
     with pytest.raises(OutputError, match="No space left on device") as info:
         write_deck(published_parameters("bumper"), tmp_path / "foam.k")
     assert isinstance(info.value, OSError) and "free disk space" in str(info.value)

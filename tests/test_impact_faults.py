@@ -6,7 +6,6 @@ path, and leaves nothing half-written; a run folder is written whole, with a man
 
 from __future__ import annotations
 
-import errno
 import json
 import os
 import shutil
@@ -21,6 +20,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import FullDisk
 from pedcert import atomic, cli
 from pedcert.corridors import published_parameters
 from pedcert.errors import OutputError, PedcertError
@@ -209,19 +209,8 @@ def test_save_onto_a_file_or_a_foreign_folder_is_an_output_error(posture, tmp_pa
     assert (tmp_path / "file").read_text() == "mine"
 
 
-class _FullDisk:
-    """``os`` as :mod:`pedcert.atomic` sees it, but every rename into place fails: the disk is full."""
-
-    def __getattr__(self, name):
-        return getattr(os, name)
-
-    @staticmethod
-    def replace(src, dst):
-        raise OSError(errno.ENOSPC, "No space left on device", str(dst))
-
-
 def test_a_full_disk_is_one_line_and_leaves_nothing(posture_file, tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(atomic, "os", _FullDisk())
+    monkeypatch.setattr(atomic, "os", FullDisk("replace"))
     out = tmp_path / "run"
     assert cli.main(["impact", "--posture-file", str(posture_file), *QUICK, "-o", str(out)]) == 2
     _one_line(capsys, "No space left on device")

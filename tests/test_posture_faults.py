@@ -7,7 +7,6 @@ random bytes and mutated files fed to the readers of targets and postures raise 
 
 from __future__ import annotations
 
-import errno
 import json
 import math
 import os
@@ -26,6 +25,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pedcert.posture.cli as posture_cli
+from conftest import FullDisk
 from pedcert.cli import main
 from pedcert.errors import PedcertError
 from pedcert.posture import (
@@ -291,22 +291,6 @@ def test_read_only_folder_is_one_line_and_leaves_nothing(argv, tmp_path, monkeyp
     assert "no permission to write in ro" in line, line
 
 
-class _FullDisk:
-    """Stand-in for ``pedcert.atomic.os`` whose ``failing`` call raises ENOSPC; all else is ``os``."""
-
-    def __init__(self, failing: str) -> None:
-        self.failing = failing
-
-    def __getattr__(self, name: str):
-        if name == self.failing:
-
-            def full(*args, **kwargs):
-                raise OSError(errno.ENOSPC, "No space left on device")
-
-            return full
-        return getattr(os, name)
-
-
 @pytest.mark.parametrize("failing", ["replace", "fsync"])
 @pytest.mark.parametrize(
     "argv",
@@ -320,7 +304,7 @@ class _FullDisk:
 def test_full_disk_is_one_line_and_leaves_nothing(argv, failing, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "out").mkdir()
-    monkeypatch.setattr("pedcert.atomic.os", _FullDisk(failing))
+    monkeypatch.setattr("pedcert.atomic.os", FullDisk(failing))
     assert main(["posture", *argv]) == 2
     line = _one_error_line(capsys.readouterr().err)
     assert "No space left on device" in line and "free some space" in line, line
@@ -331,7 +315,7 @@ def test_full_disk_keeps_the_previous_output(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["posture", "--all", "--model", "GHBMC", "-o", "postures"]) == 0
     before = _tree(tmp_path)
-    monkeypatch.setattr("pedcert.atomic.os", _FullDisk("fsync"))
+    monkeypatch.setattr("pedcert.atomic.os", FullDisk("fsync"))
     assert main(["posture", "--all", "--model", "GHBMC", "-o", "postures"]) == 2
     assert "No space left" in _one_error_line(capsys.readouterr().err)
     assert _tree(tmp_path) == before

@@ -6,7 +6,6 @@ checked before any case runs where it is about an output path, and nothing half-
 
 from __future__ import annotations
 
-import errno
 import json
 import os
 import stat
@@ -16,6 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import FullDisk
 from pedcert import atomic, cli
 from pedcert.errors import PedcertError
 from pedcert.procedure import demo
@@ -141,18 +141,9 @@ def test_demo_into_a_file_is_one_line_before_any_step(tmp_path, capsys, monkeypa
     _one_line(capsys.readouterr().err, "pedcert: error:", "is a file, not a folder")
 
 
-class _FullDisk:
-    def __getattr__(self, name):
-        return getattr(os, name)
-
-    @staticmethod
-    def replace(src, dst):
-        raise OSError(errno.ENOSPC, "No space left on device", str(dst))
-
-
 def test_a_full_disk_during_the_demo_is_one_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(demo, "DEMO_PLAN", (demo.DemoStep("posture", "posture", demo.posture_step),))
-    monkeypatch.setattr(atomic, "os", _FullDisk())
+    monkeypatch.setattr(atomic, "os", FullDisk("replace"))
     assert cli.main(["demo", "-o", str(tmp_path / "out")]) == 2
     _one_line(capsys.readouterr().err, "pedcert: error:", "No space left on device")
     assert not [p for p in (tmp_path / "out").rglob("*") if p.is_file()], "nothing half-written"
