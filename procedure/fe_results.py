@@ -78,7 +78,7 @@ import re
 import tomllib
 import warnings
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -89,7 +89,7 @@ from pedcert.impact.hct import H_DEFINITIONS, hct_from_time_histories
 from pedcert.impact.system import SENSORS
 from pedcert.impact.vehicle import FOAM_REGIONS, RIGID_REGIONS
 from pedcert.procedure.errors import ComparisonInputError, ComparisonWarning
-from pedcert.procedure.timehistory import ModelResponse, comparison_errors
+from pedcert.procedure.timehistory import ModelResponse, comparison_errors, shift_time
 
 __all__ = [
     "DEFAULT_FE_PATTERN",
@@ -742,27 +742,15 @@ def dyna_response(histories: FeHistories, fe_map: FeMap, name: str | None = None
         p[:, 0] -= displacement
         trajectories[sensor] = p
     t0 = float(time[reference]) if fe_map.time_zero == "contact" else 0.0
-    if hct is not None and t0 != 0.0:
-
-        def moved(value: float | None) -> float | None:
-            return None if value is None else value - t0
-
-        hct = replace(
-            hct,
-            c_time=moved(hct.c_time),
-            h_time=moved(hct.h_time),
-            h_from_acceleration=moved(hct.h_from_acceleration),
-            h_from_contact_force=moved(hct.h_from_contact_force),
-        )
     forces = {r: f for r, f in magnitude.items() if r != "head"}
     first = Path(str(where).split(", ")[0])
     label = name or fe_map.model or f"LS-DYNA {first.name if first.is_dir() else first.parent.name}"
     metadata = {"source": where, "code": "LS-DYNA", "fe_map": fe_map.source}
     if fe_map.model:
         metadata["model"] = fe_map.model
-    return ModelResponse(
+    response = ModelResponse(
         label,
-        time - t0,
+        time,
         trajectories,
         forces,
         head_contact_force=head_force,
@@ -770,6 +758,7 @@ def dyna_response(histories: FeHistories, fe_map: FeMap, name: str | None = None
         hct=hct,
         metadata=metadata,
     )
+    return response if t0 == 0.0 else shift_time(response, -t0)  # the clock starts at contact
 
 
 def _first_contact(time: np.ndarray, bumper: np.ndarray) -> float:
