@@ -65,7 +65,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy import stats
 
 from pedcert.corridors.errors import CorridorInputError
 
@@ -201,6 +200,8 @@ def assess(
     if noise_variance is None:
         noise_variance = float(res @ res) / dof if dof > 0 else math.inf
     variance = max(float(noise_variance), NOISE_FLOOR**2)
+    from scipy import stats  # here, not at import: scipy.stats costs 0.7 s of every command's start-up
+
     t_value = float(stats.t.ppf(0.5 + CONFIDENCE / 2.0, dof)) if dof > 0 else math.inf
     sd = np.full(p, np.inf) if prior_sd is None else np.asarray(prior_sd, dtype=float)
     has_prior = np.isfinite(sd)

@@ -31,8 +31,6 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import matplotlib.pyplot as plt
-
 from pedcert.atomic import write_text
 from pedcert.corridors import (
     REGION_LOAD_CASES,
@@ -263,6 +261,8 @@ def posture_step(context: DemoContext) -> str:
     result = solve_posture(posture_targets("THUMS", 3))
     result.save_json(out / "posture.json")
     result.save_landmarks_csv(out / "posture_landmarks.csv")
+    import matplotlib.pyplot as plt  # here, not at import: pyplot costs 0.4 s of every command's start-up
+
     plt.close(plot_posture(result, out / "posture.png"))
     context.add_figure(
         "posture",
