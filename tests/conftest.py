@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import errno
+import functools
 import os
+import pwd
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -53,3 +57,33 @@ class FullDisk:
             raise OSError(errno.ENOSPC, "No space left on device", filename)
 
         return full
+
+
+@functools.cache
+def nobody_prefix() -> tuple[str, ...] | None:
+    """The ``setpriv`` prefix that runs this interpreter as user nobody, or None where that cannot work.
+
+    Root ignores permission bits, so a read-only folder is tested as another user. That needs setpriv and a
+    checkout the other user may read (a clone in a 0700 ``mktemp -d`` folder is not): probed once by importing
+    pedcert as that user.
+    """
+    setpriv = shutil.which("setpriv")
+    try:
+        nobody = pwd.getpwnam("nobody")
+    except KeyError:
+        return None
+    if setpriv is None:
+        return None
+    prefix = (setpriv, f"--reuid={nobody.pw_uid}", f"--regid={nobody.pw_gid}", "--clear-groups")
+    probe = subprocess.run([*prefix, sys.executable, "-c", "import pedcert.cli"], capture_output=True)
+    return prefix if probe.returncode == 0 else None
+
+
+def require_nobody() -> tuple[str, ...]:
+    """Return :func:`nobody_prefix`, or skip the test saying why it cannot run as another user here."""
+    prefix = nobody_prefix()
+    if prefix is None:
+        import pytest
+
+        pytest.skip("cannot run the interpreter as user nobody (setpriv missing, or the checkout unreadable)")
+    return prefix

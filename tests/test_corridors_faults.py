@@ -25,7 +25,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pedcert.atomic
-from conftest import FullDisk
+from conftest import FullDisk, require_nobody
 from pedcert import cli
 from pedcert.corridors import (
     CorridorInputError,
@@ -99,14 +99,10 @@ def _tree(root: Path) -> dict[str, tuple[bool, int, bytes]]:
 
 def _run_as_nobody(argv: list[str], cwd: Path, home: Path) -> tuple[int, str]:
     """Run the CLI in a subprocess as user nobody (root ignores permission bits)."""
-    if shutil.which("setpriv") is None:
-        pytest.skip("setpriv is needed to run as a non-root user")
+    prefix = require_nobody()
     env = dict(os.environ, MPLCONFIGDIR=str(home), HOME=str(home), PYTHONDONTWRITEBYTECODE="1")
     command = [
-        "setpriv",
-        "--reuid=nobody",
-        "--regid=nogroup",
-        "--clear-groups",
+        *prefix,
         sys.executable,
         "-c",
         "import sys; from pedcert.cli import main; sys.exit(main(sys.argv[1:]))",

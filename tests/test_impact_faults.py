@@ -20,7 +20,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import FullDisk
+from conftest import FullDisk, require_nobody
 from pedcert import atomic, cli
 from pedcert.corridors import published_parameters
 from pedcert.errors import OutputError, PedcertError
@@ -220,6 +220,7 @@ def test_a_full_disk_is_one_line_and_leaves_nothing(posture_file, tmp_path, caps
 def test_a_read_only_output_folder_is_one_line_before_the_run(posture_file):
     import tempfile
 
+    prefix = require_nobody() if os.geteuid() == 0 else ()  # as root the mode does not stop a write
     tmp_path = Path(tempfile.mkdtemp(prefix="pedcert-readonly-"))  # under /tmp: another user can reach it
     parent = tmp_path / "shared"
     parent.mkdir()
@@ -234,7 +235,7 @@ def test_a_read_only_output_folder_is_one_line_before_the_run(posture_file):
         shutil.copy(posture_file, home / "p.json")
         os.chmod(home / "p.json", 0o644)
         command[command.index(str(posture_file))] = str(home / "p.json")
-        command = ["setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups", *command]
+        command = [*prefix, *command]
     env = {**os.environ, "HOME": str(home), "MPLCONFIGDIR": str(home)}
     done = subprocess.run(command, capture_output=True, text=True, env=env, cwd=home, timeout=120)
     assert done.returncode == 2, done.stderr

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import pwd
 import shutil
 import subprocess
 import sys
@@ -25,7 +24,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pedcert.posture.cli as posture_cli
-from conftest import FullDisk
+from conftest import FullDisk, require_nobody
 from pedcert.cli import main
 from pedcert.errors import PedcertError
 from pedcert.posture import (
@@ -234,20 +233,6 @@ def test_range_bounds_are_accepted(reference, tmp_path, monkeypatch, capsys):
 
 
 # --- a folder that may not be written, a full disk --------------------------------------------------------
-def _as_nobody() -> list[str] | None:
-    """The setpriv prefix that runs a command as user nobody, or None if that cannot run the interpreter."""
-    setpriv = shutil.which("setpriv")
-    if setpriv is None:
-        return None
-    try:
-        nobody = pwd.getpwnam("nobody")
-    except KeyError:
-        return None
-    prefix = [setpriv, f"--reuid={nobody.pw_uid}", f"--regid={nobody.pw_gid}", "--clear-groups"]
-    probe = subprocess.run([*prefix, sys.executable, "-c", "import pedcert.cli"], capture_output=True)
-    return prefix if probe.returncode == 0 else None
-
-
 @pytest.mark.parametrize(
     "argv", [["-o", "ro/posture.json"], ["--all", "-o", "ro/postures"]], ids=["one", "all"]
 )
@@ -262,9 +247,7 @@ def test_read_only_folder_is_one_line_and_leaves_nothing(argv, tmp_path, monkeyp
             (tmp_path / "ro").chmod(0o755)
         assert not any((tmp_path / "ro").iterdir())
     else:  # root may write anywhere: run the command as user nobody
-        prefix = _as_nobody()
-        if prefix is None:
-            pytest.skip("cannot run the interpreter as user nobody (setpriv missing or no access)")
+        prefix = require_nobody()
         work = Path(tempfile.mkdtemp(prefix="pedcert-ro-"))  # /tmp: a folder others may traverse
         try:
             work.chmod(0o755)
