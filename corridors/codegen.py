@@ -14,18 +14,26 @@ With ``invariant=`` (the indices of inputs that stay fixed over many calls, for 
 a third twin ``bind(*invariant_args)`` evaluates once every instruction that depends on those inputs and
 constants only, and returns a float function of the remaining inputs that evaluates only the rest. The
 operations and their order are the Function's, so ``bind(...)(...)`` gives the same floats as ``scalar``.
+
+:func:`generate_module_source` writes the ``scalar`` twins of several Functions as the source of a Python
+module, to be checked in as a file: numba compiles and caches only functions defined in real files (not
+``exec``'d code). Its functions take floats and 1-D float arrays (the vector inputs), use ``math`` only,
+and avoid what numba's nopython mode rejects (``float(bool)``: a comparison is ``1.0 if a < b else 0.0``,
+the same value); the instructions and their order are the Function's, so they give the floats of
+``scalar`` when interpreted, and numba's (no ``fastmath``) when compiled.
 """
 
 from __future__ import annotations
 
+import keyword
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["GeneratedFunction", "generate_python"]
+__all__ = ["GeneratedFunction", "generate_module_source", "generate_python"]
 
 # op -> (math format, numpy format); {0}, {1} are the operands.
 _OPS: dict[int, tuple[str, str]] = {
@@ -66,6 +74,27 @@ _OPS: dict[int, tuple[str, str]] = {
     ca.OP_HYPOT: ("_m.hypot({0}, {1})", "_np.hypot({0}, {1})"),
     ca.OP_LOG1P: ("_m.log1p({0})", "_np.log1p({0})"),
     ca.OP_EXPM1: ("_m.expm1({0})", "_np.expm1({0})"),
+}
+
+
+# The module form (generate_module_source): the scalar templates with ``math`` by name, without the
+# float(bool) calls numba rejects (a conditional expression gives the same 1.0 or 0.0), and without the
+# outer parentheses of a whole right-hand side (so ruff format leaves the generated file as it is).
+_MODULE_OPS: dict[int, str] = {
+    **{op: scalar.replace("_m.", "math.") for op, (scalar, _) in _OPS.items()},
+    ca.OP_LT: "1.0 if {0} < {1} else 0.0",
+    ca.OP_LE: "1.0 if {0} <= {1} else 0.0",
+    ca.OP_EQ: "1.0 if {0} == {1} else 0.0",
+    ca.OP_NE: "1.0 if {0} != {1} else 0.0",
+    ca.OP_NOT: "0.0 if {0} else 1.0",
+    ca.OP_AND: "1.0 if {0} and {1} else 0.0",
+    ca.OP_OR: "1.0 if {0} or {1} else 0.0",
+    ca.OP_SIGN: "math.copysign(1.0, {0}) if {0} != 0.0 else 0.0",  # _sign, inline
+    ca.OP_IF_ELSE_ZERO: "{1} if {0} else 0.0",
+    ca.OP_POW: "{0}**{1}",  # ruff format's spacing of a power of two names
+    ca.OP_CONSTPOW: "{0}**{1}",
+    ca.OP_FMIN: "{1} if {1} < {0} else {0}",
+    ca.OP_FMAX: "{1} if {1} > {0} else {0}",
 }
 
 
@@ -229,3 +258,96 @@ def generate_python(function: ca.Function, invariant: tuple[int, ...] = ()) -> G
         vector=namespace["vector"],
         bind=namespace.get("bind"),
     )
+
+
+def _module_constant(value: float) -> str:
+    """Return the Python literal of a constant of the module form (``math.inf``, ``math.nan`` by name)."""
+    if math.isnan(value):
+        return "math.nan"
+    if math.isinf(value):
+        return "math.inf" if value > 0.0 else "-math.inf"
+    return repr(value)
+
+
+def _argument_names(function: ca.Function) -> list[str]:
+    """Return the Function's input names as Python arguments (``x{i}`` where one is not a safe name)."""
+    names = []
+    for i in range(function.n_in()):
+        name = function.name_in(i)
+        unsafe = (
+            not name.isidentifier()
+            or keyword.iskeyword(name)
+            or name == "math"
+            or (name[:1] in "wy" and name[1:].isdigit())
+            or name in names
+        )
+        names.append(f"x{i}" if unsafe else name)
+    return names
+
+
+def _module_function(name: str, function: ca.Function) -> list[str]:
+    """Return the lines of the module form of ``function`` as the top-level function ``name``."""
+    if not function.is_a("SXFunction"):
+        raise TypeError(f"generate_module_source needs SX Functions, got {function.class_name()}")
+    for i in range(function.n_out()):
+        if function.nnz_out(i) != 1:
+            raise ValueError(f"output {function.name_out(i)!r} of {function.name()} must be scalar")
+    args = _argument_names(function)
+    scalar_inputs = [function.nnz_in(i) == 1 for i in range(function.n_in())]
+    body = []
+    for k in range(function.n_instructions()):
+        op = function.instruction_id(k)
+        out = function.instruction_output(k)
+        ins = function.instruction_input(k)
+        if op == ca.OP_INPUT:
+            i, nz = ins
+            body.append(f"w{out[0]} = {args[i]}" if scalar_inputs[i] else f"w{out[0]} = {args[i]}[{nz}]")
+        elif op == ca.OP_OUTPUT:
+            body.append(f"y{out[0]} = w{ins[0]}")
+        elif op == ca.OP_CONST:
+            body.append(f"w{out[0]} = {_module_constant(float(function.instruction_constant(k)))}")
+        elif op in _MODULE_OPS:
+            body.append(f"w{out[0]} = " + _MODULE_OPS[op].format(*(f"w{j}" for j in ins)))
+        else:
+            raise NotImplementedError(f"CasADi operation {op} in {function.name()} has no Python form")
+    inputs = ", ".join(args)
+    outputs = ", ".join(function.name_out(i) for i in range(function.n_out()))
+    result = ", ".join(f"y{i}" for i in range(function.n_out())) if function.n_out() > 1 else "(y0,)"
+    return [
+        "",
+        "",
+        f"def {name}({inputs}):",
+        f'    """Return ({outputs}) of the CasADi Function ``{function.name()}`` (generated code)."""',
+        *(f"    {line}" for line in body),
+        f"    return {result}",
+    ]
+
+
+def generate_module_source(functions: Mapping[str, ca.Function], docstring: str = "") -> str:
+    """Return the source of a Python module with the ``scalar`` twin of each SX Function, by name.
+
+    Parameters
+    ----------
+    functions
+        Python name -> SX Function whose outputs are all scalars; each becomes the top-level function
+        ``name(*inputs)`` (the Function's input names as arguments; a vector input is a 1-D float array or
+        sequence) returning the tuple of its outputs, with the Function's instructions in their order.
+    docstring
+        The module's docstring (what it is, that it is generated, how to regenerate it).
+
+    Returns
+    -------
+    str
+        The module's text: ``import math`` and the functions, no other dependency, plain Python that numba's
+        nopython mode compiles (see the module docstring), formatted as ``ruff format`` leaves it.
+    """
+    for name in functions:
+        if not name.isidentifier() or keyword.iskeyword(name) or name == "math":
+            raise ValueError(f"{name!r} is not a Python function name")
+    lines = []
+    if docstring:
+        lines += [f'"""{docstring.strip()}', '"""', ""]
+    lines.append("import math")
+    for name, function in functions.items():
+        lines += _module_function(name, function)
+    return "\n".join(lines) + "\n"

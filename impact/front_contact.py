@@ -16,9 +16,12 @@ Every region of the GV front is compliant; nothing between pedestrian and vehicl
   loses nothing; all the loss of a head-windscreen contact is the tissue's, :mod:`pedcert.impact.tissue`).
 
 A law is a function ``d_v -> (F_v, dF_v/dd_v)`` of the front's compression at one probe
-(:meth:`FrontLaws.law`), used by :func:`pedcert.impact.tissue.series_contact`. The layer model's
-derivative is a forward difference of ``DERIVATIVE_STEP`` (the model is twice differentiable: its error is
-of that order relative).
+(:meth:`FrontLaws.law`), used by :func:`pedcert.impact.tissue.series_contact`. The layer model's force and
+its slope come from one call of :func:`pedcert.corridors.layer_kernel.layer_force_slope_python`: the force
+of :func:`pedcert.corridors.layer_force` (the same floats) and its exact derivative, CasADi's derivative of
+the model's expressions (the unloading branch's ``n F / d`` in closed form), on the inputs of every region
+and probe (:attr:`FrontLaws.layer_tables`, also what the compiled kernels,
+:func:`pedcert.corridors.layer_kernel.layer_force_slope`, read).
 """
 
 from __future__ import annotations
@@ -27,14 +30,14 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["DERIVATIVE_STEP", "IMPACTOR_LENGTH", "RIGID_RETURNED_FRACTION", "FrontLaws"]
+import numpy as np
+
+__all__ = ["IMPACTOR_LENGTH", "RIGID_RETURNED_FRACTION", "FrontLaws"]
 
 #: Length of the procedure's impactor [m], on which the layer model's end-stop stiffness is defined.
 IMPACTOR_LENGTH = 0.4
 #: Energy fraction returned by the rigid windscreen and roof layers [-] (elastic rigid layer).
 RIGID_RETURNED_FRACTION = 1.0
-#: Forward-difference step of the layer model's derivative [m].
-DERIVATIVE_STEP = 1.0e-7
 
 
 class FrontLaws:
@@ -47,9 +50,18 @@ class FrontLaws:
     widths
         Cylinder length [m] of each probe (:class:`pedcert.impact.probes.ContactProbes` ``width``).
     layer_force, impactors
-        :func:`pedcert.corridors.layer_force` and one ``Impactor`` per probe (None: no foam regions).
+        :func:`pedcert.corridors.layer_force` (kept for the callers; the laws evaluate the layer model through
+        :mod:`pedcert.corridors.layer_kernel`) and one ``Impactor`` per probe (None: no foam regions).
     end_stop_stiffness
         The layer model's end-stop stiffness on the impactor [N/m].
+
+    Attributes
+    ----------
+    layer_tables
+        ``(theta, config)``: the layer model's inputs (:func:`pedcert.corridors.layer_kernel.layer_arrays`,
+        without its end stop), ``theta`` per region, an ``(R, n_theta)`` array, and ``config`` per region and
+        probe, an ``(R, P, n_config)`` array; NaN for a rigid region (and for every region without
+        impactors).
     """
 
     def __init__(
@@ -60,6 +72,10 @@ class FrontLaws:
         impactors: Sequence[Any] | None,
         end_stop_stiffness: float,
     ) -> None:
+        from pedcert.corridors.layer_kernel import layer_arrays, layer_force_slope_python
+        from pedcert.corridors.layer_model import CONFIG_NAMES
+        from pedcert.corridors.parameters import PARAMETER_NAMES
+
         self.region_params = list(region_params)
         self.penalty = [end_stop_stiffness * float(w) / IMPACTOR_LENGTH for w in widths]
         self.layer_force = layer_force
@@ -68,6 +84,19 @@ class FrontLaws:
         self.stop_exponent = [
             2.0 / (1.0 - float(p.absorption)) - 1.0 if p is not None else 1.0 for p in self.region_params
         ]
+        n_regions, n_probes = len(self.region_params), len(self.penalty)
+        theta = np.full((n_regions, len(PARAMETER_NAMES)), np.nan)
+        config = np.full((n_regions, n_probes, len(CONFIG_NAMES)), np.nan)
+        for r, params in enumerate(self.region_params):
+            if params is None or impactors is None:
+                continue
+            for i in range(n_probes):  # theta: the region's parameters, the same for every probe
+                theta[r], config[r, i] = layer_arrays(params, impactors[i], include_end_stop=False)
+        self.layer_tables: tuple[np.ndarray, np.ndarray] = (theta, config)
+        # The reference path's inputs as tuples of floats (the interpreted code indexes them fastest).
+        self._theta = [tuple(row) for row in theta.tolist()]
+        self._config = [[tuple(row) for row in region] for region in config.tolist()]
+        self._layer_force_slope = layer_force_slope_python
 
     def law(self, region: int, probe: int, memory: float) -> Callable[[float], tuple[float, float]]:
         """Return ``d_v -> (F_v [N], dF_v/dd_v [N/m])`` of ``region`` at ``probe`` after ``memory`` [m]."""
@@ -75,18 +104,17 @@ class FrontLaws:
         params = self.region_params[region]
         if params is None:
             return lambda d: (k * d, k) if d > 0.0 else (0.0, 0.0)
-        layer_force, impactor = self.layer_force, self.impactors[probe]
+        layer_force_slope = self._layer_force_slope
+        theta, config = self._theta[region], self._config[region][probe]
+        if math.isnan(config[0]):
+            raise TypeError(f"FrontLaws has no impactor for probe {probe} of foam region {region}")
         offset, m = self.offset[region], self.stop_exponent[region]
         stop_max = memory - offset
-        h = DERIVATIVE_STEP
 
         def front(d: float) -> tuple[float, float]:
             if d <= 0.0:
                 return 0.0, 0.0
-            peak = memory if memory > d else d
-            f0 = layer_force(params, d, peak, impactor, include_end_stop=False)
-            f1 = layer_force(params, d + h, peak if peak > d + h else d + h, impactor, include_end_stop=False)
-            force, slope = f0, (f1 - f0) / h
+            force, slope = layer_force_slope(theta, config, d, memory if memory > d else d)
             e = d - offset
             if e > 0.0:
                 if e >= stop_max:
