@@ -1,0 +1,542 @@
+"""Forward kinematics of the impact model as compiled kernels: Pinocchio's joint and frame placements.
+
+The time stepper needs the world placement of every probe and sensor frame at every step. Reading them
+from Pinocchio (``pin.forwardKinematics`` then ``data.oMi[j]`` element by element in Python) costs about
+31 us a step, most of it in the Python access to the placements; the kernels here compute the same
+placements from plain arrays: for the impact model (41 joints, 25 frames) about 3 us a step called from
+Python (most of it numba's dispatch of the array arguments), 1.3 us called from another compiled kernel
+(most of that the sines and cosines of the joint angles).
+
+What is computed (R. Featherstone, *Rigid Body Dynamics Algorithms*, Springer 2008, ch. 2 and 4; the joint
+models of Pinocchio: J. Carpentier et al., "The Pinocchio C++ library", IEEE/SICE SII 2019):
+
+- :func:`joint_placements`: the world placement of every joint, ``oMi[j] = oMi[parent[j]] * liMi[j]`` with
+  the local placement ``liMi[j] = jointPlacement[j] * M_j(q)``, in the tree order of the model (a parent
+  before its children), ``oMi[0]`` the identity (the universe);
+- :func:`frame_placements`: the world placement of selected frames, ``oMf = oMi[frame.parentJoint] *
+  frame.placement``.
+
+A placement is a rotation ``R`` (3, 3) and a translation ``t`` (3,); ``A * B = (R_A R_B, t_A + R_A t_B)``.
+The joint transforms ``M_j(q)`` are those of Pinocchio, operation by operation:
+
+- revolute about x, y or z (``JointModelRX``, ``RY``, ``RZ``): Pinocchio does not form the rotation matrix
+  but writes ``jointPlacement * M_j`` directly: the column of the axis is kept, one other column is
+  ``cos(q) c_a + sin(q) c_b`` of two columns of the placement, and the third is the cross product of the
+  two others (for RX: ``c1' = cos c1 + sin c2``, ``c2' = c0 x c1'``); the translation is the placement's;
+- revolute about a unit axis ``u`` (``JointModelRevoluteUnaligned``): Rodrigues' formula written as
+  Pinocchio's ``toRotationMatrix(axis, cos, sin)``: off-diagonal ``(1 - cos) u_i u_j -+ sin u_k``, diagonal
+  ``(1 - cos) u_i u_i + cos``. Pinocchio keeps the axis as given (it does not normalise it);
+- free flyer (``q = (x, y, z, qx, qy, qz, qw)``): translation ``(x, y, z)``, rotation Eigen's
+  ``Quaternion::toRotationMatrix`` of the quaternion as stored, *not normalised* (``1 - 2 (y^2 + z^2)``
+  etc.: a quaternion of norm other than 1 gives a matrix that is not a rotation, in Pinocchio as here);
+- prismatic along x, y or z (``JointModelPX``, ``PY``, ``PZ``): ``t += q c_axis``, a column of the
+  placement's rotation; along a unit axis ``u`` (``JointModelPrismaticUnaligned``): ``t += R (q u)``.
+
+The 3x3 products follow the summation order of the Eigen products Pinocchio is compiled with (x86-64, SSE2,
+two doubles per packet): rows 0 and 1 of a product are summed left to right, ``(a0 b0 + a1 b1) + a2 b2``,
+row 2 as ``a0 b0 + (a1 b1 + a2 b2)``. The kernels then give Pinocchio's floats bit for bit on such a build,
+and agree to a few ulp with any other (no ``fastmath``: IEEE operations in the written order).
+
+The model's joints are described once by :class:`KinematicTables` (built from a ``pin.Model``); a joint type
+other than those above raises :class:`~pedcert.impact.errors.ImpactInputError`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from pedcert.impact.errors import ImpactInputError
+from pedcert.jit import njit
+
+__all__ = [
+    "KIND_FREE_FLYER",
+    "KIND_PRISMATIC_UNALIGNED",
+    "KIND_PX",
+    "KIND_PY",
+    "KIND_PZ",
+    "KIND_REVOLUTE_UNALIGNED",
+    "KIND_RX",
+    "KIND_RY",
+    "KIND_RZ",
+    "KIND_UNIVERSE",
+    "SUPPORTED_JOINTS",
+    "KinematicTables",
+    "frame_placements",
+    "joint_placements",
+]
+
+#: Joint kind codes of :attr:`KinematicTables.kind`. Joint 0, the universe, is always ``KIND_UNIVERSE``.
+KIND_UNIVERSE = 0
+KIND_FREE_FLYER = 1
+KIND_RX = 2
+KIND_RY = 3
+KIND_RZ = 4
+KIND_REVOLUTE_UNALIGNED = 5
+KIND_PX = 6
+KIND_PY = 7
+KIND_PZ = 8
+KIND_PRISMATIC_UNALIGNED = 9
+
+#: Kind code of each Pinocchio joint type (``shortname()``) the kernels support.
+SUPPORTED_JOINTS: dict[str, int] = {
+    "JointModelFreeFlyer": KIND_FREE_FLYER,
+    "JointModelRX": KIND_RX,
+    "JointModelRY": KIND_RY,
+    "JointModelRZ": KIND_RZ,
+    "JointModelRevoluteUnaligned": KIND_REVOLUTE_UNALIGNED,
+    "JointModelPX": KIND_PX,
+    "JointModelPY": KIND_PY,
+    "JointModelPZ": KIND_PZ,
+    "JointModelPrismaticUnaligned": KIND_PRISMATIC_UNALIGNED,
+}
+#: The unit axis stored for the aligned joint kinds (the unaligned ones store their own).
+_ALIGNED_AXES = {
+    KIND_RX: (1.0, 0.0, 0.0),
+    KIND_RY: (0.0, 1.0, 0.0),
+    KIND_RZ: (0.0, 0.0, 1.0),
+    KIND_PX: (1.0, 0.0, 0.0),
+    KIND_PY: (0.0, 1.0, 0.0),
+    KIND_PZ: (0.0, 0.0, 1.0),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicTables:
+    """The joint tree and selected frames of a Pinocchio model as arrays for the kernels.
+
+    Build it with :meth:`build`. All arrays are C-contiguous, float64 or int64, and read-only.
+
+    Attributes
+    ----------
+    parent : np.ndarray
+        Parent joint of every joint, shape (nj,), int64 (``parent[0] = 0``).
+    kind : np.ndarray
+        Joint kind code (``KIND_*``) of every joint, shape (nj,), int64.
+    idx_q : np.ndarray
+        Index of the joint's first coordinate in q, shape (nj,), int64 (``-1`` for the universe).
+    axis : np.ndarray
+        Axis of every revolute or prismatic joint in its frame, shape (nj, 3) (zeros for the others).
+    joint_rotation, joint_translation : np.ndarray
+        ``model.jointPlacements[j]`` (placement of joint j in its parent's frame), shapes (nj, 3, 3), (nj, 3).
+    frame_ids : np.ndarray
+        The selected frames' ids in the model, shape (F,), int64.
+    frame_joint : np.ndarray
+        Parent joint of every selected frame, shape (F,), int64.
+    frame_rotation, frame_translation : np.ndarray
+        ``model.frames[f].placement`` of every selected frame, shapes (F, 3, 3), (F, 3).
+    nq : int
+        Size of the model's configuration vector.
+    """
+
+    parent: np.ndarray
+    kind: np.ndarray
+    idx_q: np.ndarray
+    axis: np.ndarray
+    joint_rotation: np.ndarray
+    joint_translation: np.ndarray
+    frame_ids: np.ndarray
+    frame_joint: np.ndarray
+    frame_rotation: np.ndarray
+    frame_translation: np.ndarray
+    nq: int
+
+    @classmethod
+    def build(cls, model: pin.Model, frame_ids: Sequence[int]) -> KinematicTables:
+        """Read the joint tree of ``model`` and the placements of the frames ``frame_ids``.
+
+        Parameters
+        ----------
+        model
+            The Pinocchio model; its joints must be of the types of :data:`SUPPORTED_JOINTS`.
+        frame_ids
+            Ids of the frames (in ``model.frames``) whose placements :meth:`frames` returns, in this order.
+
+        Raises
+        ------
+        ImpactInputError
+            For a joint of another type (the message names it), or a frame id outside the model.
+        """
+        nj = model.njoints
+        parent = np.zeros(nj, dtype=np.int64)
+        kind = np.zeros(nj, dtype=np.int64)
+        idx_q = np.full(nj, -1, dtype=np.int64)
+        axis = np.zeros((nj, 3))
+        joint_rotation = np.zeros((nj, 3, 3))
+        joint_translation = np.zeros((nj, 3))
+        joint_rotation[0] = np.eye(3)
+        for j in range(1, nj):
+            joint = model.joints[j]
+            name = joint.shortname()
+            if name not in SUPPORTED_JOINTS:
+                raise ImpactInputError(
+                    f"joint {j} '{model.names[j]}' is of type {name}: the compiled stepper's kinematics "
+                    f"support only the joint types {', '.join(SUPPORTED_JOINTS)}"
+                )
+            code = SUPPORTED_JOINTS[name]
+            kind[j] = code
+            parent[j] = model.parents[j]
+            idx_q[j] = joint.idx_q
+            if code in (KIND_REVOLUTE_UNALIGNED, KIND_PRISMATIC_UNALIGNED):
+                axis[j] = np.asarray(joint.extract().axis, dtype=float)
+            elif code in _ALIGNED_AXES:
+                axis[j] = _ALIGNED_AXES[code]
+            placement = model.jointPlacements[j]
+            joint_rotation[j] = placement.rotation
+            joint_translation[j] = placement.translation
+        ids = np.asarray(list(frame_ids), dtype=np.int64).reshape(-1)
+        bad = [int(f) for f in ids if not 0 <= f < model.nframes]
+        if bad:
+            raise ImpactInputError(f"frame ids {bad} are not frames of the model (it has {model.nframes})")
+        frames = [model.frames[int(f)] for f in ids]
+        frame_joint = np.array([frame.parentJoint for frame in frames], dtype=np.int64)
+        frame_rotation = np.zeros((len(frames), 3, 3))
+        frame_translation = np.zeros((len(frames), 3))
+        for i, frame in enumerate(frames):
+            frame_rotation[i] = frame.placement.rotation
+            frame_translation[i] = frame.placement.translation
+        arrays = [parent, kind, idx_q, axis, joint_rotation, joint_translation, ids, frame_joint]
+        arrays += [frame_rotation, frame_translation]
+        arrays = [np.ascontiguousarray(a) for a in arrays]
+        for a in arrays:
+            a.flags.writeable = False
+        return cls(*arrays, nq=int(model.nq))
+
+    @property
+    def njoints(self) -> int:
+        """Number of joints, the universe included."""
+        return int(self.parent.shape[0])
+
+    @property
+    def nframes(self) -> int:
+        """Number of selected frames."""
+        return int(self.frame_ids.shape[0])
+
+    def joints(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the world placements of all joints at ``q``: rotations (nj, 3, 3), translations (nj, 3).
+
+        Raises
+        ------
+        ImpactInputError
+            If ``q`` is not of shape (``nq``,).
+        """
+        q = self._configuration(q)
+        rotation = np.empty((self.njoints, 3, 3))
+        translation = np.empty((self.njoints, 3))
+        joint_placements(
+            self.parent,
+            self.kind,
+            self.idx_q,
+            self.axis,
+            self.joint_rotation,
+            self.joint_translation,
+            q,
+            rotation,
+            translation,
+        )
+        return rotation, translation
+
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the world placements of the selected frames at ``q``: rotations (F, 3, 3), positions (F, 3).
+
+        Allocates its outputs (for tests and callers outside the stepping loop; the stepper calls
+        :func:`joint_placements` and :func:`frame_placements` on its own buffers).
+
+        Raises
+        ------
+        ImpactInputError
+            If ``q`` is not of shape (``nq``,).
+        """
+        joint_rotation, joint_translation = self.joints(q)
+        rotation = np.empty((self.nframes, 3, 3))
+        translation = np.empty((self.nframes, 3))
+        frame_placements(
+            self.frame_joint,
+            self.frame_rotation,
+            self.frame_translation,
+            joint_rotation,
+            joint_translation,
+            rotation,
+            translation,
+        )
+        return rotation, translation
+
+    def _configuration(self, q: np.ndarray) -> np.ndarray:
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        if q.shape != (self.nq,):
+            raise ImpactInputError(f"configuration has shape {q.shape}, expected ({self.nq},)")
+        return q
+
+
+@njit
+def _compose(ra, ta, ia, rb, tb, ib, out_r, out_t, io):
+    """``out[io] = A[ia] * B[ib]`` for placements stored as (n, 3, 3) rotations and (n, 3) translations.
+
+    Rows 0 and 1 are summed left to right, row 2 right to left, as Eigen's fixed-size 3x3 products in
+    Pinocchio (see the module). ``B[ib]`` is read before ``out[io]`` is written: ``out`` may be ``B``.
+    """
+    b00 = rb[ib, 0, 0]
+    b01 = rb[ib, 0, 1]
+    b02 = rb[ib, 0, 2]
+    b10 = rb[ib, 1, 0]
+    b11 = rb[ib, 1, 1]
+    b12 = rb[ib, 1, 2]
+    b20 = rb[ib, 2, 0]
+    b21 = rb[ib, 2, 1]
+    b22 = rb[ib, 2, 2]
+    t0 = tb[ib, 0]
+    t1 = tb[ib, 1]
+    t2 = tb[ib, 2]
+    for r in range(2):
+        a0 = ra[ia, r, 0]
+        a1 = ra[ia, r, 1]
+        a2 = ra[ia, r, 2]
+        out_r[io, r, 0] = (a0 * b00 + a1 * b10) + a2 * b20
+        out_r[io, r, 1] = (a0 * b01 + a1 * b11) + a2 * b21
+        out_r[io, r, 2] = (a0 * b02 + a1 * b12) + a2 * b22
+        out_t[io, r] = ta[ia, r] + ((a0 * t0 + a1 * t1) + a2 * t2)
+    a0 = ra[ia, 2, 0]
+    a1 = ra[ia, 2, 1]
+    a2 = ra[ia, 2, 2]
+    out_r[io, 2, 0] = a0 * b00 + (a1 * b10 + a2 * b20)
+    out_r[io, 2, 1] = a0 * b01 + (a1 * b11 + a2 * b21)
+    out_r[io, 2, 2] = a0 * b02 + (a1 * b12 + a2 * b22)
+    out_t[io, 2] = ta[ia, 2] + (a0 * t0 + (a1 * t1 + a2 * t2))
+
+
+@njit
+def _revolute_aligned(p, j, c, s, keep, first, second, out_r):
+    """``out_r[j] = P[j] * R_axis(q)`` the way Pinocchio's revolute transform writes it.
+
+    Column ``keep`` (the axis) of ``P[j]`` is copied, column ``first`` is ``c P[:, first] + s P[:, second]``,
+    and column ``second`` is the cross product ``col(keep) x col(first)`` (RX: keep 0, first 1, second 2;
+    RY: keep 1, first 2, second 0; RZ: keep 2, first 0, second 1).
+    """
+    for r in range(3):
+        out_r[j, r, keep] = p[j, r, keep]
+        out_r[j, r, first] = c * p[j, r, first] + s * p[j, r, second]
+    x0 = out_r[j, 0, keep]
+    x1 = out_r[j, 1, keep]
+    x2 = out_r[j, 2, keep]
+    y0 = out_r[j, 0, first]
+    y1 = out_r[j, 1, first]
+    y2 = out_r[j, 2, first]
+    out_r[j, 0, second] = x1 * y2 - x2 * y1
+    out_r[j, 1, second] = x2 * y0 - x0 * y2
+    out_r[j, 2, second] = x0 * y1 - x1 * y0
+
+
+@njit
+def joint_placements(
+    parent: np.ndarray,
+    kind: np.ndarray,
+    idx_q: np.ndarray,
+    axis: np.ndarray,
+    joint_rotation: np.ndarray,
+    joint_translation: np.ndarray,
+    q: np.ndarray,
+    out_rotation: np.ndarray,
+    out_translation: np.ndarray,
+) -> None:
+    """Write the world placement ``oMi[j]`` of every joint at configuration ``q`` (Pinocchio's ``data.oMi``).
+
+    Parameters
+    ----------
+    parent, kind, idx_q, axis, joint_rotation, joint_translation : np.ndarray
+        The joint tables of :class:`KinematicTables` (joints in tree order, a parent before its children).
+    q : np.ndarray
+        Configuration, shape (nq,).
+    out_rotation : np.ndarray
+        Output, rotation of every joint in the world, shape (nj, 3, 3); ``out_rotation[0]`` the identity.
+    out_translation : np.ndarray
+        Output, position of every joint in the world [m], shape (nj, 3).
+    """
+    nj = parent.shape[0]
+    for r in range(3):
+        for c in range(3):
+            out_rotation[0, r, c] = 1.0 if r == c else 0.0
+        out_translation[0, r] = 0.0
+    for j in range(1, nj):
+        k = kind[j]
+        iq = idx_q[j]
+        # Local placement liMi = jointPlacement * M_j(q), written into out[j].
+        if k == KIND_RX or k == KIND_RY or k == KIND_RZ:
+            angle = q[iq]
+            c = math.cos(angle)
+            s = math.sin(angle)
+            if k == KIND_RX:
+                _revolute_aligned(joint_rotation, j, c, s, 0, 1, 2, out_rotation)
+            elif k == KIND_RY:
+                _revolute_aligned(joint_rotation, j, c, s, 1, 2, 0, out_rotation)
+            else:
+                _revolute_aligned(joint_rotation, j, c, s, 2, 0, 1, out_rotation)
+            for r in range(3):
+                out_translation[j, r] = joint_translation[j, r]
+        elif k == KIND_REVOLUTE_UNALIGNED:
+            angle = q[iq]
+            c = math.cos(angle)
+            s = math.sin(angle)
+            ux = axis[j, 0]
+            uy = axis[j, 1]
+            uz = axis[j, 2]
+            sx = s * ux
+            sy = s * uy
+            sz = s * uz
+            t = 1.0 - c
+            cx = t * ux
+            cy = t * uy
+            cz = t * uz
+            m01 = cx * uy - sz
+            m10 = cx * uy + sz
+            m02 = cx * uz + sy
+            m20 = cx * uz - sy
+            m12 = cy * uz - sx
+            m21 = cy * uz + sx
+            m00 = cx * ux + c
+            m11 = cy * uy + c
+            m22 = cz * uz + c
+            for r in range(2):
+                p0 = joint_rotation[j, r, 0]
+                p1 = joint_rotation[j, r, 1]
+                p2 = joint_rotation[j, r, 2]
+                out_rotation[j, r, 0] = (p0 * m00 + p1 * m10) + p2 * m20
+                out_rotation[j, r, 1] = (p0 * m01 + p1 * m11) + p2 * m21
+                out_rotation[j, r, 2] = (p0 * m02 + p1 * m12) + p2 * m22
+            p0 = joint_rotation[j, 2, 0]
+            p1 = joint_rotation[j, 2, 1]
+            p2 = joint_rotation[j, 2, 2]
+            out_rotation[j, 2, 0] = p0 * m00 + (p1 * m10 + p2 * m20)
+            out_rotation[j, 2, 1] = p0 * m01 + (p1 * m11 + p2 * m21)
+            out_rotation[j, 2, 2] = p0 * m02 + (p1 * m12 + p2 * m22)
+            for r in range(3):
+                out_translation[j, r] = joint_translation[j, r]
+        elif k == KIND_FREE_FLYER:
+            # Eigen's Quaternion::toRotationMatrix, q = (x, y, z, qx, qy, qz, qw), not normalised.
+            qx = q[iq + 3]
+            qy = q[iq + 4]
+            qz = q[iq + 5]
+            qw = q[iq + 6]
+            tx = 2.0 * qx
+            ty = 2.0 * qy
+            tz = 2.0 * qz
+            twx = tx * qw
+            twy = ty * qw
+            twz = tz * qw
+            txx = tx * qx
+            txy = ty * qx
+            txz = tz * qx
+            tyy = ty * qy
+            tyz = tz * qy
+            tzz = tz * qz
+            m00 = 1.0 - (tyy + tzz)
+            m01 = txy - twz
+            m02 = txz + twy
+            m10 = txy + twz
+            m11 = 1.0 - (txx + tzz)
+            m12 = tyz - twx
+            m20 = txz - twy
+            m21 = tyz + twx
+            m22 = 1.0 - (txx + tyy)
+            v0 = q[iq]
+            v1 = q[iq + 1]
+            v2 = q[iq + 2]
+            for r in range(2):
+                p0 = joint_rotation[j, r, 0]
+                p1 = joint_rotation[j, r, 1]
+                p2 = joint_rotation[j, r, 2]
+                out_rotation[j, r, 0] = (p0 * m00 + p1 * m10) + p2 * m20
+                out_rotation[j, r, 1] = (p0 * m01 + p1 * m11) + p2 * m21
+                out_rotation[j, r, 2] = (p0 * m02 + p1 * m12) + p2 * m22
+                out_translation[j, r] = joint_translation[j, r] + ((p0 * v0 + p1 * v1) + p2 * v2)
+            p0 = joint_rotation[j, 2, 0]
+            p1 = joint_rotation[j, 2, 1]
+            p2 = joint_rotation[j, 2, 2]
+            out_rotation[j, 2, 0] = p0 * m00 + (p1 * m10 + p2 * m20)
+            out_rotation[j, 2, 1] = p0 * m01 + (p1 * m11 + p2 * m21)
+            out_rotation[j, 2, 2] = p0 * m02 + (p1 * m12 + p2 * m22)
+            out_translation[j, 2] = joint_translation[j, 2] + (p0 * v0 + (p1 * v1 + p2 * v2))
+        elif k == KIND_PX or k == KIND_PY or k == KIND_PZ:
+            d = q[iq]
+            col = k - KIND_PX
+            for r in range(3):
+                for c3 in range(3):
+                    out_rotation[j, r, c3] = joint_rotation[j, r, c3]
+                out_translation[j, r] = joint_translation[j, r] + joint_rotation[j, r, col] * d
+        elif k == KIND_PRISMATIC_UNALIGNED:
+            d = q[iq]
+            v0 = axis[j, 0] * d
+            v1 = axis[j, 1] * d
+            v2 = axis[j, 2] * d
+            for r in range(3):
+                for c3 in range(3):
+                    out_rotation[j, r, c3] = joint_rotation[j, r, c3]
+            for r in range(2):
+                p0 = joint_rotation[j, r, 0]
+                p1 = joint_rotation[j, r, 1]
+                p2 = joint_rotation[j, r, 2]
+                out_translation[j, r] = joint_translation[j, r] + ((p0 * v0 + p1 * v1) + p2 * v2)
+            p0 = joint_rotation[j, 2, 0]
+            p1 = joint_rotation[j, 2, 1]
+            p2 = joint_rotation[j, 2, 2]
+            out_translation[j, 2] = joint_translation[j, 2] + (p0 * v0 + (p1 * v1 + p2 * v2))
+        else:
+            # Not reachable from KinematicTables.build; NaN rather than a silent identity.
+            for r in range(3):
+                for c3 in range(3):
+                    out_rotation[j, r, c3] = math.nan
+                out_translation[j, r] = math.nan
+        # World placement: oMi = oMi[parent] * liMi (liMi itself for a child of the universe).
+        pj = parent[j]
+        if pj > 0:
+            _compose(
+                out_rotation,
+                out_translation,
+                pj,
+                out_rotation,
+                out_translation,
+                j,
+                out_rotation,
+                out_translation,
+                j,
+            )
+
+
+@njit
+def frame_placements(
+    frame_joint: np.ndarray,
+    frame_rotation: np.ndarray,
+    frame_translation: np.ndarray,
+    joint_rotation: np.ndarray,
+    joint_translation: np.ndarray,
+    out_rotation: np.ndarray,
+    out_translation: np.ndarray,
+) -> None:
+    """Write the world placement ``oMf = oMi[frame_joint] * placement`` of every selected frame.
+
+    Parameters
+    ----------
+    frame_joint, frame_rotation, frame_translation : np.ndarray
+        The frame tables of :class:`KinematicTables`, shapes (F,), (F, 3, 3), (F, 3).
+    joint_rotation, joint_translation : np.ndarray
+        World placements of the joints from :func:`joint_placements`, shapes (nj, 3, 3), (nj, 3).
+    out_rotation : np.ndarray
+        Output, rotation of every frame in the world, shape (F, 3, 3).
+    out_translation : np.ndarray
+        Output, position of every frame's origin in the world [m], shape (F, 3).
+    """
+    for i in range(frame_joint.shape[0]):
+        _compose(
+            joint_rotation,
+            joint_translation,
+            frame_joint[i],
+            frame_rotation,
+            frame_translation,
+            i,
+            out_rotation,
+            out_translation,
+            i,
+        )
