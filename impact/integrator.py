@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.integrator_settings import ENERGY_TERMS, IntegratorSettings
 from pedcert.impact.joint_resistance import BoundJointResistance
 from pedcert.impact.step_contacts import detect_contacts
@@ -64,7 +65,10 @@ from pedcert.impact.step_solve import solve_step
 from pedcert.impact.system import ImpactSystem
 from pedcert.impact.vehicle import GenericVehicle
 
-__all__ = ["ENERGY_TERMS", "IntegratorSettings", "RawRun", "integrate", "step"]
+__all__ = ["ENERGY_TERMS", "ENGINES", "IntegratorSettings", "RawRun", "integrate", "step"]
+
+#: The integration engines: the compiled step kernel (default) and the pure-Python reference stages.
+ENGINES: tuple[str, ...] = ("compiled", "python")
 
 
 @dataclass(frozen=True)
@@ -157,6 +161,7 @@ def integrate(
     layer_force: Any = None,
     impactor_type: Any = None,
     stop_after_head_contact: float | None = None,
+    engine: str = "compiled",
 ) -> RawRun:
     """Integrate from ``(q0, v0)`` to ``t_end`` [s] and return the per-step records.
 
@@ -180,14 +185,29 @@ def integrate(
         ``pedcert.corridors.layer_force`` and ``Impactor`` (passed in, so this module has no hard import).
     stop_after_head_contact
         Stop this long [s] after the first head-vehicle contact (None: run to ``t_end``).
+    engine
+        ``"compiled"``: the step kernel of :mod:`pedcert.impact.compiled` (numba); ``"python"``: the
+        pure-Python stages of this module (the reference: the same results to rounding, about 5x slower).
+
+    Raises
+    ------
+    ImpactInputError
+        For an unknown ``engine``.
     """
+    if engine not in ENGINES:
+        raise ImpactInputError(f"engine = {engine!r} is not one of {', '.join(ENGINES)}")
     context = build_context(
         system, vehicle, t_end, settings, joints, foam, layer_force, impactor_type, stop_after_head_contact
     )
     state = initial_state(context, q0, v0)
     with stepping(context):
-        while not state.done:
-            state = step(context, state)
+        if engine == "compiled":
+            from pedcert.impact.compiled import run_compiled
+
+            state = run_compiled(context, state)
+        else:
+            while not state.done:
+                state = step(context, state)
     return _raw_run(context, state.k + 1)
 
 

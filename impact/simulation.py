@@ -153,6 +153,7 @@ def simulate(
     gravity: bool = True,
     stop_after_head_impact: float | None = None,
     posture_label: str | None = None,
+    engine: str = "compiled",
 ) -> ImpactResult:
     """Simulate the vehicle striking the pedestrian and return the run's result.
 
@@ -179,6 +180,10 @@ def simulate(
         Stop this long [s] after the first head contact instead of at ``t_end`` (for HCT-only studies).
     posture_label
         Label of the posture in the summary (default from the posture's targets, e.g. "THUMS:3").
+    engine
+        ``"compiled"`` (the numba step kernel, default) or ``"python"`` (the pure-Python reference stages:
+        the same results to rounding, about ten times slower): see
+        :func:`pedcert.impact.integrator.integrate`.
 
     Returns
     -------
@@ -242,6 +247,7 @@ def simulate(
         layer_force,
         Impactor,
         stop_after_head_contact=stop_after_head_impact,
+        engine=engine,
     )
     wall = _time.perf_counter() - start
     return _postprocess(

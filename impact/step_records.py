@@ -34,7 +34,7 @@ from pedcert.impact.step_dynamics import Dynamics
 from pedcert.impact.step_forces import CompliantForces
 from pedcert.impact.step_solve import StepSolution
 
-__all__ = ["finished", "record_state", "record_step"]
+__all__ = ["energy_error", "finished", "nonfinite_error", "record_state", "record_step"]
 
 
 def record_state(
@@ -67,20 +67,30 @@ def record_state(
     t = k * context.dt
     # A finite q.q + v.v means a finite state (NaN and inf propagate); else the full test decides.
     if not math.isfinite(q @ q + v @ v) and not (np.isfinite(q).all() and np.isfinite(v).all()):
-        bad = int(np.flatnonzero(~np.isfinite(v))[0]) if not np.all(np.isfinite(v)) else -1
-        raise SimulationUnstableError(
-            f"simulation went unstable at t = {t * 1e3:.2f} ms: non-finite state "
-            f"(velocity index {bad}, joint {_joint_of_v(model, bad)}); try a smaller dt",
-            time=t,
-            where=f"velocity index {bad}",
-        )
+        raise nonfinite_error(model, t, v)
     if abs(error) > context.settings.energy_blowup * max(state.ke0, 1.0) + 1e3:
-        raise SimulationUnstableError(
-            f"simulation went unstable at t = {t * 1e3:.2f} ms: energy balance error {error:.1f} J "
-            f"(initial kinetic energy {state.ke0:.1f} J); try a smaller dt",
-            time=t,
-            where="energy balance",
-        )
+        raise energy_error(t, error, state.ke0)
+
+
+def nonfinite_error(model: pin.Model, t: float, v: np.ndarray) -> SimulationUnstableError:
+    """Return the error of a non-finite state at time ``t`` [s] (naming the first non-finite DoF's joint)."""
+    bad = int(np.flatnonzero(~np.isfinite(v))[0]) if not np.all(np.isfinite(v)) else -1
+    return SimulationUnstableError(
+        f"simulation went unstable at t = {t * 1e3:.2f} ms: non-finite state "
+        f"(velocity index {bad}, joint {_joint_of_v(model, bad)}); try a smaller dt",
+        time=t,
+        where=f"velocity index {bad}",
+    )
+
+
+def energy_error(t: float, error: float, ke0: float) -> SimulationUnstableError:
+    """Return the error of an energy balance error ``error`` [J] beyond the blow-up bound at ``t`` [s]."""
+    return SimulationUnstableError(
+        f"simulation went unstable at t = {t * 1e3:.2f} ms: energy balance error {error:.1f} J "
+        f"(initial kinetic energy {ke0:.1f} J); try a smaller dt",
+        time=t,
+        where="energy balance",
+    )
 
 
 def finished(context: StepContext, state: StepState) -> bool:

@@ -27,7 +27,7 @@ from pedcert.impact.step_context import StepContext, StepState
 from pedcert.impact.step_dynamics import Dynamics
 from pedcert.impact.step_forces import CompliantForces
 
-__all__ = ["StepSolution", "solve_step"]
+__all__ = ["StepSolution", "pivot_error", "solve_step"]
 
 
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -59,6 +59,16 @@ class StepSolution:
     warm: dict[tuple[int, int], list[float]]
 
 
+def pivot_error(t: float, detail: str) -> SimulationUnstableError:
+    """Return the error of an iteration matrix not positive definite at time ``t`` [s] (``detail``: where)."""
+    return SimulationUnstableError(
+        f"simulation went unstable at t = {t * 1e3:.2f} ms: the iteration matrix is not positive "
+        f"definite ({detail}); try a smaller dt",
+        time=t,
+        where="iteration matrix",
+    )
+
+
 def solve_step(
     context: StepContext, state: StepState, dynamics: Dynamics, forces: CompliantForces
 ) -> StepSolution:
@@ -77,13 +87,7 @@ def solve_step(
     m_tilde.flat[:: nv + 1] += forces.diag
     factor, info_chol = dpotrf(m_tilde, lower=0, clean=0)
     if info_chol != 0:
-        t = state.k * dt
-        raise SimulationUnstableError(
-            f"simulation went unstable at t = {t * 1e3:.2f} ms: the iteration matrix is not positive "
-            f"definite (LAPACK dpotrf info {info_chol}); try a smaller dt",
-            time=t,
-            where="iteration matrix",
-        )
+        raise pivot_error(state.k * dt, f"LAPACK dpotrf info {info_chol}")
     rhs = mass @ state.v + dt * forces.force
     v_free = dpotrs(factor, rhs, lower=0)[0]
     impulses = lam = None

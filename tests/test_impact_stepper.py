@@ -691,6 +691,7 @@ def test_stages_composed_for_n_steps_equal_integrate(system, vehicle, placement,
         vehicle.foam_parameters(),
         layer_force,
         Impactor,
+        engine="python",
     )
     records = context.records
     composed = {
