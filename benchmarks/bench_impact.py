@@ -11,13 +11,16 @@ friction cones, friction 0.3, implicitfast integrator, its default Newton solver
 as MuJoCo models usually add). The peer has no foam laws, no joint resistance and no energy account, so it
 does less work per step.
 
-Run: ``.venv/bin/python benchmarks/bench_impact.py [--repeat 3] [--dt-ms 0.2]``. Goal: one run in at most
-1 s on one core.
+Run: ``.venv/bin/python benchmarks/bench_impact.py [--repeat 3] [--dt-ms 0.2] [--json]``. ``--json`` prints
+one line ``{"pedcert_s": ..., "peer_s": ..., "ratio": ..., "steps": ...}`` (medians, seconds) for tracking.
+Goal: pedcert at or below MuJoCo's time (ratio <= 1) and one run in at most 0.25 s on one core. The
+kernels are compiled before the timing (a first run; on a new machine it compiles them, see the README).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import time
@@ -86,6 +89,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--dt-ms", type=float, default=DEFAULT_DT * 1e3)
     parser.add_argument("--speed-kmh", type=float, default=40.0)
+    parser.add_argument("--json", action="store_true", help="print the medians as one JSON line")
     args = parser.parse_args()
     dt, t_end, speed = args.dt_ms * 1e-3, 0.25, args.speed_kmh / 3.6
     posture = solve_posture(posture_targets("THUMS", 3))
@@ -93,6 +97,9 @@ def main() -> None:
     ours, peers = [], []
     result = None
     resets = 0
+    with warnings.catch_warnings():  # compile (or load) the kernels outside the timing
+        warnings.simplefilter("ignore", HeadImpactWarning)
+        simulate(vehicle, posture, speed, dt=dt, t_end=0.002)
     for _ in range(args.repeat):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", HeadImpactWarning)
@@ -102,18 +109,21 @@ def main() -> None:
         peers.append(seconds)
     mine, peer = statistics.median(ours), statistics.median(peers)
     n = result.steps - 1
+    if args.json:
+        print(json.dumps({"pedcert_s": mine, "peer_s": peer, "ratio": mine / peer, "steps": n}))
+        return
     print(f"FC {args.speed_kmh:g} km/h, {t_end * 1e3:.0f} ms simulated, dt {dt * 1e3:g} ms ({n} steps)")
     print(f"median of {args.repeat} runs; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(
         f"a pure-Python loop of 1e6 additions takes {python_speed():.3f} s now (about 0.04 s on an idle core)"
     )
     hct = "none" if result.hct is None else f"{result.hct * 1e3:.1f} ms"
-    print(f"  pedcert  : {mine:7.3f} s  {n / mine:8.0f} steps/s   (HCT {hct}; goal: <= 1 s per run)")
+    print(f"  pedcert  : {mine:7.3f} s  {n / mine:8.0f} steps/s   (HCT {hct}; goal: <= 0.25 s per run)")
     print(
         f"  MuJoCo   : {peer:7.3f} s  {steps / peer:8.0f} steps/s   (same model, primitives, ground, front)"
     )
     print(f"  MuJoCo instability resets in its last run: {resets} (hinge armature {ARMATURE} kg m^2)")
-    print(f"  ratio pedcert / MuJoCo wall time: {mine / peer:.1f}")
+    print(f"  ratio pedcert / MuJoCo wall time: {mine / peer:.2f} (goal: <= 1)")
 
 
 if __name__ == "__main__":

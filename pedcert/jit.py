@@ -4,7 +4,10 @@ Kernels are plain Python functions on floats, ints and numpy arrays, compiled by
 compiler on the user's machine) with:
 
 - ``cache=True``: the machine code is written beside the source (``__pycache__``, or numba's user cache
-  directory when the package folder is read-only; ``NUMBA_CACHE_DIR`` moves it), so a machine compiles once;
+  directory when the package folder is read-only; ``NUMBA_CACHE_DIR`` moves it), so a machine compiles once.
+  Where neither can be written (an account without a home folder using a read-only install), the cache goes
+  to a folder of the user's own under the temporary directory (``pedcert-numba-<uid>``, mode 0700), and if
+  even that is not possible the kernels are compiled in every process, without a cache;
 - ``error_model="numpy"``: a division by zero gives inf or NaN as in numpy, no Python exception check in
   the loops (the kernels guard their divisions as the reference code does);
 - no ``fastmath``: the floating-point operations stay IEEE and in the written order, so a kernel gives the
@@ -17,7 +20,9 @@ as the interpreted Python they are written in (slow; for debugging them line by 
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 __all__ = ["JIT_ENABLED", "njit"]
@@ -34,4 +39,23 @@ def njit(function: F) -> F:
         return function
     import numba
 
-    return numba.njit(cache=True, error_model="numpy", nogil=True)(function)
+    try:
+        return numba.njit(cache=True, error_model="numpy", nogil=True)(function)
+    except RuntimeError as error:  # numba finds no writable cache folder for the function's file
+        if "no locator available" not in str(error) or not _use_private_cache(numba):
+            return numba.njit(cache=False, error_model="numpy", nogil=True)(function)
+        return numba.njit(cache=True, error_model="numpy", nogil=True)(function)
+
+
+def _use_private_cache(numba: Any) -> bool:
+    """Point numba's cache at ``<tmp>/pedcert-numba-<uid>`` (0700, this user's); return False if it cannot."""
+    folder = Path(tempfile.gettempdir()) / f"pedcert-numba-{os.getuid()}"
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+        info = folder.stat()
+    except OSError:
+        return False
+    if info.st_uid != os.getuid() or info.st_mode & 0o077 or not os.access(folder, os.W_OK):
+        return False  # someone else's folder, or one others may write to: no cache rather than theirs
+    numba.config.CACHE_DIR = str(folder)
+    return True
