@@ -37,6 +37,13 @@ This module: :func:`step` composes the stages (it stops after ``record_state`` o
 assembly of the :class:`RawRun`. The settings (:class:`IntegratorSettings`) and the columns of the energy
 account (:data:`ENERGY_TERMS`) are defined in :mod:`pedcert.impact.integrator_settings`.
 
+Two engines run these stages. ``"compiled"`` (the default): :mod:`pedcert.impact.compiled` calls Pinocchio for
+the multibody terms and one numba kernel, :func:`pedcert.impact.kernel_step.step_kernel`, for the rest of the
+step, the same stages on arrays (with the iteration matrix factored on the tree's sparsity,
+:mod:`pedcert.impact.kernel_linalg`). ``"python"``: the stage functions above, the readable reference the
+kernel is tested against (``tests/test_kernel_step.py``: a step from recorded states to 1e-12 of each
+quantity's scale, whole runs to the drift of rounding). A change of the mechanics goes into both.
+
 The energy account uses the mid-step velocity ``(v + v+)/2``, so the work of every impulse and force class
 adds up exactly to the change of kinetic energy at fixed ``M``: the balance error is the integrator's own.
 
