@@ -331,6 +331,32 @@ def _revolute_aligned(p, j, c, s, keep, first, second, out_r):
 
 
 @njit
+def _place_local(p, j, m00, m01, m02, m10, m11, m12, m20, m21, m22, out_r):
+    """``out_r[j] = p[j] M`` for a local rotation ``M`` given by its entries, in Eigen's summation order."""
+    for r in range(2):
+        p0 = p[j, r, 0]
+        p1 = p[j, r, 1]
+        p2 = p[j, r, 2]
+        out_r[j, r, 0] = (p0 * m00 + p1 * m10) + p2 * m20
+        out_r[j, r, 1] = (p0 * m01 + p1 * m11) + p2 * m21
+        out_r[j, r, 2] = (p0 * m02 + p1 * m12) + p2 * m22
+    p0 = p[j, 2, 0]
+    p1 = p[j, 2, 1]
+    p2 = p[j, 2, 2]
+    out_r[j, 2, 0] = p0 * m00 + (p1 * m10 + p2 * m20)
+    out_r[j, 2, 1] = p0 * m01 + (p1 * m11 + p2 * m21)
+    out_r[j, 2, 2] = p0 * m02 + (p1 * m12 + p2 * m22)
+
+
+@njit
+def _translate_local(p, t, j, v0, v1, v2, out_t):
+    """``out_t[j] = t[j] + p[j] v`` for a local translation ``v``, in Eigen's summation order."""
+    for r in range(2):
+        out_t[j, r] = t[j, r] + ((p[j, r, 0] * v0 + p[j, r, 1] * v1) + p[j, r, 2] * v2)
+    out_t[j, 2] = t[j, 2] + (p[j, 2, 0] * v0 + (p[j, 2, 1] * v1 + p[j, 2, 2] * v2))
+
+
+@njit
 def joint_placements(
     parent: np.ndarray,
     kind: np.ndarray,
@@ -399,19 +425,7 @@ def joint_placements(
             m00 = cx * ux + c
             m11 = cy * uy + c
             m22 = cz * uz + c
-            for r in range(2):
-                p0 = joint_rotation[j, r, 0]
-                p1 = joint_rotation[j, r, 1]
-                p2 = joint_rotation[j, r, 2]
-                out_rotation[j, r, 0] = (p0 * m00 + p1 * m10) + p2 * m20
-                out_rotation[j, r, 1] = (p0 * m01 + p1 * m11) + p2 * m21
-                out_rotation[j, r, 2] = (p0 * m02 + p1 * m12) + p2 * m22
-            p0 = joint_rotation[j, 2, 0]
-            p1 = joint_rotation[j, 2, 1]
-            p2 = joint_rotation[j, 2, 2]
-            out_rotation[j, 2, 0] = p0 * m00 + (p1 * m10 + p2 * m20)
-            out_rotation[j, 2, 1] = p0 * m01 + (p1 * m11 + p2 * m21)
-            out_rotation[j, 2, 2] = p0 * m02 + (p1 * m12 + p2 * m22)
+            _place_local(joint_rotation, j, m00, m01, m02, m10, m11, m12, m20, m21, m22, out_rotation)
             for r in range(3):
                 out_translation[j, r] = joint_translation[j, r]
         elif k == KIND_FREE_FLYER:
@@ -441,24 +455,10 @@ def joint_placements(
             m20 = txz - twy
             m21 = tyz + twx
             m22 = 1.0 - (txx + tyy)
-            v0 = q[iq]
-            v1 = q[iq + 1]
-            v2 = q[iq + 2]
-            for r in range(2):
-                p0 = joint_rotation[j, r, 0]
-                p1 = joint_rotation[j, r, 1]
-                p2 = joint_rotation[j, r, 2]
-                out_rotation[j, r, 0] = (p0 * m00 + p1 * m10) + p2 * m20
-                out_rotation[j, r, 1] = (p0 * m01 + p1 * m11) + p2 * m21
-                out_rotation[j, r, 2] = (p0 * m02 + p1 * m12) + p2 * m22
-                out_translation[j, r] = joint_translation[j, r] + ((p0 * v0 + p1 * v1) + p2 * v2)
-            p0 = joint_rotation[j, 2, 0]
-            p1 = joint_rotation[j, 2, 1]
-            p2 = joint_rotation[j, 2, 2]
-            out_rotation[j, 2, 0] = p0 * m00 + (p1 * m10 + p2 * m20)
-            out_rotation[j, 2, 1] = p0 * m01 + (p1 * m11 + p2 * m21)
-            out_rotation[j, 2, 2] = p0 * m02 + (p1 * m12 + p2 * m22)
-            out_translation[j, 2] = joint_translation[j, 2] + (p0 * v0 + (p1 * v1 + p2 * v2))
+            _place_local(joint_rotation, j, m00, m01, m02, m10, m11, m12, m20, m21, m22, out_rotation)
+            _translate_local(
+                joint_rotation, joint_translation, j, q[iq], q[iq + 1], q[iq + 2], out_translation
+            )
         elif k == KIND_PX or k == KIND_PY or k == KIND_PZ:
             d = q[iq]
             col = k - KIND_PX
@@ -474,15 +474,7 @@ def joint_placements(
             for r in range(3):
                 for c3 in range(3):
                     out_rotation[j, r, c3] = joint_rotation[j, r, c3]
-            for r in range(2):
-                p0 = joint_rotation[j, r, 0]
-                p1 = joint_rotation[j, r, 1]
-                p2 = joint_rotation[j, r, 2]
-                out_translation[j, r] = joint_translation[j, r] + ((p0 * v0 + p1 * v1) + p2 * v2)
-            p0 = joint_rotation[j, 2, 0]
-            p1 = joint_rotation[j, 2, 1]
-            p2 = joint_rotation[j, 2, 2]
-            out_translation[j, 2] = joint_translation[j, 2] + (p0 * v0 + (p1 * v1 + p2 * v2))
+            _translate_local(joint_rotation, joint_translation, j, v0, v1, v2, out_translation)
         else:
             # Not reachable from KinematicTables.build; NaN rather than a silent identity.
             for r in range(3):

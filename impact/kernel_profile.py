@@ -41,6 +41,23 @@ __all__ = ["ProfileTables", "profile_distance"]
 
 
 @njit
+def _chord_distance(chords: np.ndarray, i: int, px: float, pz: float) -> tuple[float, float]:
+    """Parameter of the closest point on fine chord ``i`` to ``(px, pz)`` and the squared distance to it."""
+    rx = px - chords[i, 0]
+    rz = pz - chords[i, 1]
+    fx = chords[i, 2]
+    fz = chords[i, 3]
+    s = rx * fx + rz * fz
+    if s < 0.0:
+        s = 0.0
+    if s > chords[i, 4]:
+        s = chords[i, 4]
+    dx = rx - s * fx
+    dz = rz - s * fz
+    return s, dx * dx + dz * dz
+
+
+@njit
 def profile_distance(
     cx: np.ndarray,
     cz: np.ndarray,
@@ -112,18 +129,7 @@ def profile_distance(
     best = 0.0
     for j in range(candidates.shape[1]):
         i = candidates[kc, j]
-        rx = px - chords[i, 0]
-        rz = pz - chords[i, 1]
-        fx = chords[i, 2]
-        fz = chords[i, 3]
-        s = rx * fx + rz * fz
-        if s < 0.0:
-            s = 0.0
-        if s > chords[i, 4]:
-            s = chords[i, 4]
-        dx = rx - s * fx
-        dz = rz - s * fz
-        d2 = dx * dx + dz * dz
+        s, d2 = _chord_distance(chords, i, px, pz)
         if j == 0 or d2 < best:
             k = i
             sk = s
@@ -138,18 +144,7 @@ def profile_distance(
             break
     if missed:
         for i in range(chords.shape[0]):
-            rx = px - chords[i, 0]
-            rz = pz - chords[i, 1]
-            fx = chords[i, 2]
-            fz = chords[i, 3]
-            s = rx * fx + rz * fz
-            if s < 0.0:
-                s = 0.0
-            if s > chords[i, 4]:
-                s = chords[i, 4]
-            dx = rx - s * fx
-            dz = rz - s * fz
-            d2 = dx * dx + dz * dz
+            s, d2 = _chord_distance(chords, i, px, pz)
             if i == 0 or d2 < best:
                 k = i
                 sk = s

@@ -171,13 +171,26 @@ def test_a_whole_compiled_run_equals_the_reference_run(case):
             e: simulate(case["vehicle"], case["posture"], SPEED, engine=e) for e in ("compiled", "python")
         }
     compiled, reference = results["compiled"], results["python"]
-    # Rounding differences (1e-16) grow over 1250 steps of an impact; the HCT stays far inside one step.
-    assert compiled.hct == pytest.approx(reference.hct, abs=1e-9)
-    for name in ("region_force", "head_force", "ground_force", "head_acceleration", "trajectories", "energy"):
-        got, expected = getattr(compiled, name), getattr(reference, name)
-        scale = float(np.nanmax(np.abs(expected)))
-        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-7 * scale, err_msg=name)
-    assert compiled.steps == reference.steps
+    # Rounding differences (1e-16) grow over 1250 steps of an impact: every result array (trajectories,
+    # forces, filtered channels, energies, ...) agrees to 1e-7 of its scale, the event times to 1e-9 s.
+    compared = 0
+    for field in dataclasses.fields(compiled):
+        got, expected = getattr(compiled, field.name), getattr(reference, field.name)
+        if field.name in ("wall_time",):
+            continue
+        if isinstance(expected, np.ndarray):
+            assert got.shape == expected.shape, field.name
+            finite = expected[np.isfinite(expected)]
+            scale = max(float(np.abs(finite).max()), 1e-3) if finite.size else 1.0
+            np.testing.assert_allclose(got, expected, rtol=0, atol=1e-7 * scale, err_msg=field.name)
+            compared += 1
+        elif isinstance(expected, float):
+            assert got == pytest.approx(expected, rel=1e-7, abs=1e-9), field.name
+        elif isinstance(expected, tuple) and expected and isinstance(expected[0], float):
+            assert got == pytest.approx(expected, rel=1e-7, abs=1e-9), field.name
+        else:
+            assert got == expected, field.name
+    assert compared >= 10 and compiled.hct is not None
     assert compiled.wall_time < reference.wall_time
 
 
