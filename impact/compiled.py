@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.hct import FORCE_THRESHOLD
 from pedcert.impact.kernel_kinematics import KinematicTables
 from pedcert.impact.kernel_laws import TISSUE_COLUMNS
@@ -172,6 +173,12 @@ class CompiledTables:
         ).reshape(-1, 3)
         region_f[~np.isfinite(region_f)] = 0.0  # a rigid region's offset is inf: unused
         theta_table, config_table = front.layer_tables
+        for r, params in enumerate(front.region_params):
+            if settings.contacts and params is not None and np.isnan(config_table[r]).any():
+                raise ImpactInputError(
+                    f"foam region {context.region_names[r]!r} has no layer-model inputs: pass "
+                    "pedcert.corridors.layer_force and Impactor to integrate (as simulate does)"
+                )
         profile_tables = ProfileTables.build(context.vehicle.profile)
         profile = profile_tables.arguments()[:10]
         bound = context.height_bound

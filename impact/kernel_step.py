@@ -589,7 +589,7 @@ def step_kernel(
         if any_head:
             rec_head[k, 0] += head_x_force
             rec_head[k, 1] += head_z_force
-    if head_touch:
+    if head_touch and ipar[IPAR_HEAD_SLOT] >= 0:
         slot = ipar[IPAR_HEAD_SLOT]
         ox, oy, oz = o_ftra[slot, 0], o_ftra[slot, 1], o_ftra[slot, 2]
         vx = vz = 0.0

@@ -277,6 +277,15 @@ def test_both_engines_raise_the_same_error_for_a_non_finite_state(case):
     assert messages[0] == messages[1] and "non-finite state" in messages[0]
 
 
+def test_the_compiled_engine_refuses_foam_without_the_layer_model(case):
+    vehicle = case["vehicle"]
+    with pytest.raises(ImpactInputError, match="foam region 'spoiler' has no layer-model inputs"):
+        integrate(
+            case["system"], vehicle, case["q0"], case["v0"], 0.01, IntegratorSettings(), None,
+            vehicle.foam_parameters(),
+        )  # fmt: skip
+
+
 def test_an_unknown_engine_is_refused(case):
     with pytest.raises(ImpactInputError, match="engine = 'fast' is not one of compiled, python"):
         integrate(
