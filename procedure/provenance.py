@@ -57,6 +57,7 @@ LIBRARIES: tuple[tuple[str, str], ...] = (
     ("casadi", "casadi"),
     ("cvxpy", "cvxpy"),
     ("matplotlib", "matplotlib"),
+    ("numba (the impact step's compiled kernels)", "numba"),
     ("pyisomme (CFC filter, ISO-MME)", "pyisomme"),
     ("ansys-dyna-core (LS-DYNA deck)", "ansys-dyna-core"),
 )
