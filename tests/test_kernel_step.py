@@ -337,3 +337,42 @@ def test_the_sparse_factor_solves_like_a_dense_cholesky(case):
     not_definite = np.eye(model.nv)
     not_definite[7, 7] = -1.0
     assert ltl_factor(not_definite, parent) == 7
+
+
+def test_the_compiled_contact_laws_equal_the_reference_laws(case):
+    """Tissue in series with every region's front law, loading and unloading, as tissue.series_contact."""
+    from pedcert.impact.kernel_laws import series_contact as compiled_series
+    from pedcert.impact.kernel_step import PROBE_PENALTY, PROBE_SHARE, PROBE_TISSUE
+    from pedcert.impact.tissue import series_contact
+
+    context = _context(case, t_end=0.01)
+    tables = CompiledTables.build(context)
+    rng = np.random.default_rng(4)
+    out = np.empty(6)
+    checked = 0
+    for region in range(context.n_regions):
+        for probe in rng.choice(context.probes.count, 6, replace=False):
+            for _ in range(8):
+                delta = float(rng.uniform(1e-4, 0.12))
+                memory = float(rng.choice([0.0, rng.uniform(0.0, 0.15)]))
+                tissue_max = float(rng.choice([0.0, rng.uniform(0.0, 0.05)]))
+                rate = float(rng.uniform(-3.0, 12.0))
+                guess = float(rng.choice([-1.0, rng.uniform(0.0, delta)]))
+                law = context.front.law(region, probe, memory)
+                expected = series_contact(
+                    context.tissue_law[probe], context.tissue_share[probe], law, delta, rate, tissue_max,
+                    None if guess < 0 else guess,
+                )  # fmt: skip
+                compiled_series(
+                    tables.probe_f[probe, PROBE_TISSUE:], tables.probe_f[probe, PROBE_SHARE],
+                    tables.region_f[region], tables.theta_table[region], tables.config_table[region, probe],
+                    tables.probe_f[probe, PROBE_PENALTY],
+                    memory, delta, rate, tissue_max, guess, out,
+                )  # fmt: skip
+                reference = (
+                    expected.force, expected.elastic, expected.stiffness, expected.damping, expected.tissue,
+                    expected.vehicle,
+                )  # fmt: skip
+                np.testing.assert_allclose(out, reference, rtol=1e-12, atol=1e-15, err_msg=f"region {region}")
+                checked += 1
+    assert checked == 8 * 6 * context.n_regions
