@@ -5,12 +5,11 @@
 - :func:`pedcert.impact.kernel_profile.profile_distance` == ``profile.distance`` (distance, normal, closest
   point, segment, arc length) to 1e-12 for the embedded vehicles' Bezier profiles and polyline profiles.
 
-Both compiled and interpreted (``.py_func``). The per-call times against the references are printed.
+Both compiled and interpreted (``.py_func``); ``benchmarks/bench_kernels.py`` times them against the
+references.
 """
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 import pytest
@@ -22,7 +21,6 @@ from pedcert.impact.kernel_pgs import solve_pgs_compiled, solve_pgs_kernel
 from pedcert.impact.kernel_profile import ProfileTables, profile_distance
 from pedcert.impact.pgs import ContactProblem, solve_pgs
 from pedcert.impact.vehicle import CATEGORIES, GenericVehicle
-from pedcert.jit import JIT_ENABLED
 
 TOL = 1e-12
 
@@ -168,55 +166,6 @@ def test_pgs_kernel_handles_no_contact_and_a_frictionless_contact():
     np.testing.assert_allclose(got, expected, rtol=0, atol=TOL)
 
 
-def test_pgs_kernel_timing(capsys):
-    rng = np.random.default_rng(3)
-    problem = _problem(rng, 10, True)
-    warm = solve_pgs(problem)[0] * 0.9
-    solve_pgs_compiled(problem, warm)  # compile (or load the cache)
-    args = _run_kernel_arguments(problem)
-    lam = args[9]
-    n = 200
-    t0 = time.perf_counter()
-    for _ in range(n):
-        solve_pgs(problem, warm)
-    reference = (time.perf_counter() - t0) / n
-    t0 = time.perf_counter()
-    for _ in range(n):
-        solve_pgs_compiled(problem, warm)
-    wrapper = (time.perf_counter() - t0) / n
-    t0 = time.perf_counter()
-    for _ in range(n):
-        lam[:] = warm
-        solve_pgs_kernel(*args)
-    kernel = (time.perf_counter() - t0) / n
-    with capsys.disabled():
-        print(
-            f"\nPGS, 10 contacts, {solve_pgs(problem, warm)[1]} sweeps: reference {1e6 * reference:.1f} us, "
-            f"solve_pgs_compiled {1e6 * wrapper:.1f} us, solve_pgs_kernel {1e6 * kernel:.1f} us per call"
-            + ("" if JIT_ENABLED else " (PEDCERT_NO_JIT: interpreted)")
-        )
-
-
-def _run_kernel_arguments(problem: ContactProblem) -> tuple:
-    """The arguments of :func:`solve_pgs_kernel` for a soft ``problem`` (lam zero), for timing."""
-    m = len(problem.mu)
-    return (
-        np.ascontiguousarray(problem.delassus),
-        np.asarray(problem.free_velocity, dtype=float),
-        np.asarray(problem.target, dtype=float),
-        np.asarray(problem.mu, dtype=float),
-        np.asarray(problem.rigid, dtype=bool),
-        np.asarray(problem.bound, dtype=float),
-        np.asarray(problem.soft_a, dtype=float),
-        np.asarray(problem.soft_b, dtype=float),
-        True,
-        np.zeros(3 * m),
-        60,
-        1e-6,
-        np.empty(3 * m),
-    )
-
-
 # ---------------------------------------------------------------------------------------- profile distance
 
 FIELDS = ("distance", "normal", "closest", "segment", "arclength")
@@ -325,45 +274,3 @@ def test_profile_kernel_equals_the_reference_hypothesis(name, u, v):
     np.testing.assert_allclose(
         _kernel_rows(profile_distance, tables, point), _reference_rows(profile, point), rtol=0, atol=TOL
     )
-
-
-def test_profile_kernel_timing(capsys):
-    profile, tables = PROFILES["FC"], TABLES["FC"]
-    kinds = _query_points(profile, np.random.default_rng(6))
-    points = np.vstack(list(kinds.values()))
-    arguments = tables.arguments()
-    out = np.empty(7)
-    xs, zs = points[:, 0].tolist(), points[:, 1].tolist()
-    profile_distance(*arguments, xs[0], zs[0], out)  # compile (or load the cache)
-    t0 = time.perf_counter()
-    for p in points:
-        profile.distance(p[None])
-    reference = (time.perf_counter() - t0) / len(points)
-    t0 = time.perf_counter()
-    for x, z in zip(xs, zs, strict=True):
-        profile_distance(*arguments, x, z, out)
-    kernel = (time.perf_counter() - t0) / len(points)
-    line = (
-        f"\nprofile_distance (FC, {len(points)} points): reference distance() {1e6 * reference:.1f} us, "
-        f"kernel called from Python {1e6 * kernel:.2f} us per point"
-    )
-    if JIT_ENABLED:
-        import numba
-
-        @numba.njit
-        def batch(arguments, xs, zs, out):
-            for i in range(xs.shape[0]):
-                profile_distance(*arguments, xs[i], zs[i], out)
-
-        near = np.vstack([kinds["vertices"], kinds["near"]])
-        for label, chosen in (("all", points), ("near the front", near)):
-            ax, az = chosen[:, 0].copy(), chosen[:, 1].copy()
-            batch(arguments, ax, az, out)
-            repeat = 50
-            t0 = time.perf_counter()
-            for _ in range(repeat):
-                batch(arguments, ax, az, out)
-            inner = (time.perf_counter() - t0) / (repeat * len(chosen))
-            line += f"; inside a compiled loop ({label}) {1e9 * inner:.0f} ns per point"
-    with capsys.disabled():
-        print(line)

@@ -10,7 +10,6 @@ expressions give. The front laws of pedcert.impact use it.
 from __future__ import annotations
 
 import math
-import time
 
 import casadi as ca
 import numpy as np
@@ -30,7 +29,7 @@ from pedcert.corridors.layer_kernel import (
 )
 from pedcert.corridors.layer_model import CONFIG_NAMES, END_STOP_STIFFNESS, layer_config
 from pedcert.corridors.parameters import PARAMETER_NAMES
-from pedcert.jit import JIT_ENABLED, njit
+from pedcert.jit import njit
 
 IMPACTORS = (
     Impactor(),  # the procedure's cylinder, 120 mm x 400 mm
@@ -168,46 +167,6 @@ def test_front_law_takes_the_exact_slope():
             assert force == layer_force(params, d, peak, impactor, include_end_stop=False)
             assert slope == layer_force_slope_python(theta[0], config[0, probe], d, peak)[1]
             assert (force, slope) == pytest.approx(layer_force_slope(theta[0], config[0, probe], d, peak))
-
-
-@njit
-def _kernel_loop(theta, config, deflections, peaks):
-    total = 0.0
-    for i in range(deflections.size):
-        force, slope = layer_force_slope(theta, config, deflections[i], peaks[i])
-        total += force + 1e-6 * slope
-    return total
-
-
-def test_kernel_timing(capsys):
-    """Print (not assert) the time of one force-and-slope evaluation: the old path took two layer_force."""
-    params, impactor = published_parameters("bumper"), Impactor()
-    theta, config = layer_arrays(params, impactor)
-    rng = np.random.default_rng(1)
-    n = 20000
-    deflections = rng.uniform(0.001, 0.09, n)
-    peaks = np.where(rng.random(n) < 0.5, deflections, deflections + rng.uniform(0.0, 0.01, n))
-    _kernel_loop(theta, config, deflections[:10], peaks[:10])  # compile (or load the cache)
-    start = time.perf_counter()
-    _kernel_loop(theta, config, deflections, peaks)
-    kernel = (time.perf_counter() - start) / n
-    d_list, p_list, h = deflections.tolist(), peaks.tolist(), 1e-7
-    theta_t, config_t = tuple(theta.tolist()), tuple(config.tolist())
-    start = time.perf_counter()
-    for d, p in zip(d_list, p_list, strict=True):  # the old forward difference of FrontLaws.law
-        layer_force(params, d, p, impactor, include_end_stop=False)
-        layer_force(params, d + h, p if p > d + h else d + h, impactor, include_end_stop=False)
-    old = (time.perf_counter() - start) / n
-    start = time.perf_counter()
-    for d, p in zip(d_list, p_list, strict=True):
-        layer_force_slope_python(theta_t, config_t, d, p)
-    python = (time.perf_counter() - start) / n
-    with capsys.disabled():
-        print(
-            f"\nlayer force and slope per evaluation: kernel in numba {kernel * 1e9:.0f} ns"
-            f" (jit {JIT_ENABLED}), old two layer_force calls {old * 1e6:.2f} us,"
-            f" interpreted twin {python * 1e6:.2f} us"
-        )
 
 
 def _every_operation() -> ca.Function:
