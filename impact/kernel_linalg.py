@@ -95,14 +95,7 @@ def ltl_factor(a: np.ndarray, parent: np.ndarray) -> int:
 @njit
 def solve_lt(factor: np.ndarray, parent: np.ndarray, y: np.ndarray) -> None:
     """``y <- L^-T y`` in place (``L`` from :func:`ltl_factor`)."""
-    for k in range(len(y) - 1, -1, -1):
-        value = y[k] / factor[k, k]
-        y[k] = value
-        if value != 0.0:
-            i = parent[k]
-            while i >= 0:
-                y[i] -= factor[k, i] * value
-                i = parent[i]
+    solve_lt_support(factor, parent, y, np.arange(len(y) - 1, -1, -1))
 
 
 @njit
