@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 import pedcert.impact.simulation as simulation
@@ -55,6 +55,7 @@ def record_integral(time: np.ndarray, dt: float, values: np.ndarray, a: float, b
     t0=st.sampled_from([0.0, 0.0123]),
     window=st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)),
 )
+@example(dt=0.0002, n_out=19, seed=6, t0=0.0123, window=(0.25, 0.1875))  # a window of rounding slivers only
 def test_interval_means_keep_the_impulse_of_every_window_of_whole_output_intervals(
     dt, n_out, seed, t0, window
 ):
@@ -71,7 +72,12 @@ def test_interval_means_keep_the_impulse_of_every_window_of_whole_output_interva
     impulse = means[j0:j1].sum(axis=0) * OUTPUT_DT
     expected = record_integral(time, dt, values, a, b)
     scale = record_integral(time, dt, np.abs(values), a, b) + 1e-300
-    np.testing.assert_allclose(impulse, expected, rtol=0, atol=1e-9 * float(np.max(scale)), err_msg=f"{dt=}")
+    # The window's ends and the records' step ends are rounded times: a sliver of a few ulps of the clock
+    # (t0 + k dt) may overlap a neighbouring record in one of the two integrals only.
+    sliver = 8 * np.spacing(float(time[-1]) + dt) * float(np.abs(values).max())
+    np.testing.assert_allclose(
+        impulse, expected, rtol=0, atol=1e-9 * float(np.max(scale)) + sliver, err_msg=f"{dt=}"
+    )
 
 
 @given(dt=st.floats(1e-6, 2e-3), n_out=st.integers(1, 40), level=st.floats(-1e6, 1e6, allow_subnormal=False))
