@@ -32,8 +32,8 @@ from pedcert.impact.equilibrium import standing_equilibrium
 from pedcert.impact.errors import ImpactInputError
 from pedcert.impact.hct import FORCE_THRESHOLD, hct_from_time_histories
 from pedcert.impact.integrator import ENERGY_TERMS, IntegratorSettings, RawRun, integrate
-from pedcert.impact.joint_resistance import JointResistance
-from pedcert.impact.placement import place_pedestrian
+from pedcert.impact.joint_resistance import BoundJointResistance, JointResistance
+from pedcert.impact.placement import Placement, place_pedestrian
 from pedcert.impact.reference import REFERENCE_HCT
 from pedcert.impact.result import ImpactResult
 from pedcert.impact.system import ImpactSystem
@@ -45,6 +45,7 @@ __all__ = [
     "OUTPUT_DT",
     "HeadImpactWarning",
     "default_joint_resistance",
+    "run_start",
     "simulate",
 ]
 
@@ -227,13 +228,7 @@ def simulate(
         raise ImpactInputError(f"stop_after_head_impact = {stop_after_head_impact} s must be >= 0")
     from pedcert.corridors import Impactor, layer_force
 
-    system = ImpactSystem.build(posture.pedestrian, vehicle.test_mass)
-    placement = place_pedestrian(system, np.asarray(posture.q), vehicle)
-    v0 = np.zeros(system.model.nv)
-    v0[system.iv_vehicle] = speed
-    law = default_joint_resistance(posture.pedestrian) if joint_resistance is None else joint_resistance
-    joints = law.bind(system.model, placement.q)
-    joints = joints.with_hold(standing_equilibrium(system, placement.q, joints, ground_friction).hold)
+    system, placement, v0, joints = run_start(vehicle, posture, speed, ground_friction, joint_resistance)
     start = _time.perf_counter()
     raw = integrate(
         system,
@@ -261,6 +256,31 @@ def simulate(
         posture_label or _posture_label(posture),
         f"{placement.first_contact}/{placement.first_region}",
     )
+
+
+def run_start(
+    vehicle: GenericVehicle,
+    posture: Any,
+    speed: float,
+    ground_friction: float = 0.3,
+    joint_resistance: JointResistance | None = None,
+) -> tuple[ImpactSystem, Placement, np.ndarray, BoundJointResistance]:
+    """Return what :func:`simulate` integrates from: the system, the placement, ``v0`` and the bound joints.
+
+    The combined model of the posture's pedestrian and the vehicle's test mass, the pedestrian placed in
+    front of the vehicle (:func:`pedcert.impact.placement.place_pedestrian`), the initial velocity (the
+    vehicle at ``speed`` [m/s], the pedestrian at rest) and the joint resistance (``joint_resistance``, None
+    for :func:`default_joint_resistance`) bound to the placed configuration with the postural hold of the
+    standing equilibrium on ground of ``ground_friction``. The inputs are not checked (``simulate`` does).
+    """
+    system = ImpactSystem.build(posture.pedestrian, vehicle.test_mass)
+    placement = place_pedestrian(system, np.asarray(posture.q), vehicle)
+    v0 = np.zeros(system.model.nv)
+    v0[system.iv_vehicle] = speed
+    law = default_joint_resistance(posture.pedestrian) if joint_resistance is None else joint_resistance
+    joints = law.bind(system.model, placement.q)
+    joints = joints.with_hold(standing_equilibrium(system, placement.q, joints, ground_friction).hold)
+    return system, placement, v0, joints
 
 
 def _frame_velocities(system: ImpactSystem, frame: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -21,8 +21,7 @@ import pytest
 
 from pedcert.corridors import Impactor, layer_force
 from pedcert.impact import GenericVehicle, HeadImpactWarning, simulate
-from pedcert.impact.compiled import CompiledTables, compiled_step
-from pedcert.impact.equilibrium import standing_equilibrium
+from pedcert.impact.compiled import CompiledTables, compiled_step, run_compiled
 from pedcert.impact.errors import ImpactInputError, SimulationUnstableError
 from pedcert.impact.integrator import IntegratorSettings, integrate, step
 from pedcert.impact.kernel_linalg import (
@@ -33,10 +32,8 @@ from pedcert.impact.kernel_linalg import (
     solve_lt_support,
     support_chain,
 )
-from pedcert.impact.placement import place_pedestrian
-from pedcert.impact.simulation import default_joint_resistance
+from pedcert.impact.simulation import run_start
 from pedcert.impact.step_context import RunRecords, build_context, initial_state, stepping
-from pedcert.impact.system import ImpactSystem
 from pedcert.posture import posture_targets, solve_posture
 
 SPEED = 40 / 3.6
@@ -50,12 +47,7 @@ STEP_RTOL = 1e-12
 def case():
     posture = solve_posture(posture_targets("THUMS", 3))
     vehicle = GenericVehicle.load("FC")
-    system = ImpactSystem.build(posture.pedestrian, vehicle.test_mass)
-    placement = place_pedestrian(system, np.asarray(posture.q), vehicle)
-    joints = default_joint_resistance(posture.pedestrian).bind(system.model, placement.q)
-    joints = joints.with_hold(standing_equilibrium(system, placement.q, joints, 0.3).hold)
-    v0 = np.zeros(system.model.nv)
-    v0[system.iv_vehicle] = SPEED
+    system, placement, v0, joints = run_start(vehicle, posture, SPEED)
     return {
         "posture": posture,
         "vehicle": vehicle,
@@ -247,8 +239,6 @@ def _state_before_head(case):
     context = _context(case, t_end=0.13)
     state = initial_state(context, case["q0"], case["v0"])
     with stepping(context):
-        from pedcert.impact.compiled import run_compiled
-
         state = run_compiled(context, state)
     return state.q, state.v
 
