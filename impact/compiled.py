@@ -81,14 +81,12 @@ from pedcert.impact.kernel_step import (
     STATUS_PIVOT,
     step_kernel,
 )
+from pedcert.impact.pgs import TOLERANCE as PGS_TOLERANCE
 from pedcert.impact.step_context import StepContext, StepState
 from pedcert.impact.step_records import energy_error, nonfinite_error
 from pedcert.impact.step_solve import pivot_error
 
 __all__ = ["CompiledState", "CompiledTables", "compiled_step", "run_compiled"]
-
-#: The PGS tolerance of the reference (:func:`pedcert.impact.pgs.solve_pgs`'s default) [N s].
-PGS_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -199,7 +197,7 @@ class CompiledTables:
         par[PAR_HEIGHT_STEP] = bound.step
         stop = context.stop_after_head_contact
         par[PAR_STOP_AFTER] = math.inf if stop is None else float(stop)
-        par[PAR_PGS_TOLERANCE] = PGS_TOLERANCE
+        par[PAR_PGS_TOLERANCE] = PGS_TOLERANCE  # the reference's default
         par[PAR_FORCE_THRESHOLD] = FORCE_THRESHOLD
         par[PAR_PROFILE_DEVIATION] = profile_tables.deviation
         par[PAR_GRAVITY_X : PAR_GRAVITY_Z + 1] = model.gravity.linear if settings.gravity else 0.0

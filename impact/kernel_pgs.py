@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from pedcert.impact.pgs import ContactProblem
+from pedcert.impact.pgs import TOLERANCE, ContactProblem
 from pedcert.jit import njit
 
 __all__ = ["solve_pgs_compiled", "solve_pgs_kernel"]
@@ -172,7 +172,7 @@ def solve_pgs_compiled(
     problem: ContactProblem,
     warm_start: np.ndarray | None = None,
     max_sweeps: int = 60,
-    tolerance: float = 1e-6,
+    tolerance: float = TOLERANCE,
 ) -> tuple[np.ndarray, int]:
     """Solve the contact problem with :func:`solve_pgs_kernel`: the interface of :func:`~.pgs.solve_pgs`.
 

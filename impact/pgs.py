@@ -38,7 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ContactProblem", "solve_pgs"]
+__all__ = ["TOLERANCE", "ContactProblem", "solve_pgs"]
+
+#: Default stopping tolerance of the sweeps: no impulse changed by more than this in a sweep [N s].
+TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -86,7 +89,7 @@ def solve_pgs(
     problem: ContactProblem,
     warm_start: np.ndarray | None = None,
     max_sweeps: int = 60,
-    tolerance: float = 1e-6,
+    tolerance: float = TOLERANCE,
 ) -> tuple[np.ndarray, int]:
     """Solve the contact problem by projected Gauss-Seidel.
 
