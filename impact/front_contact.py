@@ -49,9 +49,9 @@ class FrontLaws:
         Per region (vehicle order): its ``FoamParameters`` or None for a rigid region.
     widths
         Cylinder length [m] of each probe (:class:`pedcert.impact.probes.ContactProbes` ``width``).
-    layer_force, impactors
-        :func:`pedcert.corridors.layer_force` (kept for the callers; the laws evaluate the layer model through
-        :mod:`pedcert.corridors.layer_kernel`) and one ``Impactor`` per probe (None: no foam regions).
+    impactors
+        One ``Impactor`` per probe (None: no foam regions), the cylinder the layer model of
+        :mod:`pedcert.corridors.layer_kernel` is evaluated on.
     end_stop_stiffness
         The layer model's end-stop stiffness on the impactor [N/m].
 
@@ -68,7 +68,6 @@ class FrontLaws:
         self,
         region_params: Sequence[Any],
         widths: Sequence[float],
-        layer_force: Any,
         impactors: Sequence[Any] | None,
         end_stop_stiffness: float,
     ) -> None:
@@ -78,7 +77,6 @@ class FrontLaws:
 
         self.region_params = list(region_params)
         self.penalty = [end_stop_stiffness * float(w) / IMPACTOR_LENGTH for w in widths]
-        self.layer_force = layer_force
         self.impactors = impactors
         self.offset = [float(p.offset) if p is not None else math.inf for p in self.region_params]
         self.stop_exponent = [

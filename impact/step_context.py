@@ -131,8 +131,6 @@ class StepContext:
         The combined model and its data (the stages write ``data``).
     system, vehicle, settings, joints
         The run's inputs (``joints`` None: free joints).
-    layer_force, impactors
-        ``pedcert.corridors.layer_force`` and one ``Impactor`` per probe (None without foam).
     dt, n_steps, nv, iq_vehicle, iv_vehicle
         Time step [s], number of records, velocity dimension, the vehicle's q and v index.
     probes, radius, radius_list, frame_index
@@ -169,8 +167,6 @@ class StepContext:
     vehicle: GenericVehicle
     settings: IntegratorSettings
     joints: BoundJointResistance | None
-    layer_force: Any
-    impactors: list[Any] | None
     dt: float
     n_steps: int
     nv: int
@@ -312,8 +308,6 @@ def build_context(
         vehicle=vehicle,
         settings=settings,
         joints=joints,
-        layer_force=layer_force,
-        impactors=impactors,
         dt=dt,
         n_steps=n_steps,
         nv=model.nv,
@@ -335,7 +329,7 @@ def build_context(
         segment_region=vehicle.region_of_segment(np.arange(vehicle.profile.n_segments)),
         region_is_foam=region_is_foam,
         region_params=region_params,
-        front=FrontLaws(region_params, probes.width.tolist(), layer_force, impactors, end_stop),
+        front=FrontLaws(region_params, probes.width.tolist(), impactors, end_stop),
         tissue_law=tissue_law,
         tissue_share=probe_shares(probes.primitive, kinds, probes.width).tolist(),
         body_region=tuple(body_region),

@@ -80,7 +80,7 @@ def test_front_end_stop_returns_one_minus_the_foam_absorption():
     foam = vehicle.foam_parameters()
     params = [foam.get(r) for r in vehicle.region_names]
     bumper = vehicle.region_names.index("bumper")
-    laws = FrontLaws(params, [0.1], layer_force, [Impactor(radius=0.06, length=0.1)], END_STOP_STIFFNESS)
+    laws = FrontLaws(params, [0.1], [Impactor(radius=0.06, length=0.1)], END_STOP_STIFFNESS)
     offset = params[bumper].offset
     peak = offset + 0.004
 

@@ -223,9 +223,7 @@ def test_front_law_is_the_layer_model_with_a_hysteretic_compaction_end_stop(vehi
     params = vehicle.foam_parameters()["bumper"]
     impactor = Impactor()  # the procedure's impactor: the layer model's own end stop applies unchanged
     width = 0.1
-    front = FrontLaws(
-        [params, None], [IMPACTOR_LENGTH, width], layer_force, [impactor, impactor], END_STOP_STIFFNESS
-    )
+    front = FrontLaws([params, None], [IMPACTOR_LENGTH, width], [impactor, impactor], END_STOP_STIFFNESS)
     offset = params.offset
     foam = lambda d, peak: layer_force(params, d, peak, impactor, include_end_stop=False)  # noqa: E731
     # Within the foam (above the offset OF): the layer model, loading and unloading from the peak.

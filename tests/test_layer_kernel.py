@@ -153,7 +153,7 @@ def test_front_law_takes_the_exact_slope():
 
     params = published_parameters("bumper")
     impactors = [Impactor(radius=0.06, length=0.1), Impactor(radius=0.0825, length=0.13)]
-    laws = FrontLaws([params, None], [0.1, 0.13], layer_force, impactors, END_STOP_STIFFNESS)
+    laws = FrontLaws([params, None], [0.1, 0.13], impactors, END_STOP_STIFFNESS)
     theta, config = laws.layer_tables
     assert theta.shape == (2, len(PARAMETER_NAMES)) and config.shape == (2, 2, len(CONFIG_NAMES))
     assert np.isnan(theta[1]).all() and np.isnan(config[1]).all()  # the rigid region has no layer
